@@ -1,0 +1,33 @@
+# The two commands: `make run` and `make test`. Both set up .venv first if needed.
+PYTHON_311 ?= python3.11
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: setup run test lint bench clean
+
+setup: $(STAMP)
+
+$(STAMP): requirements.txt setup.py package.xml
+	test -x $(PY) || $(PYTHON_311) -m venv $(VENV)
+	$(PY) -m pip install --disable-pip-version-check -q -r requirements.txt
+	GEAR_KINEMATICS_VENV_INSTALL=1 $(PY) -m pip install --disable-pip-version-check -q \
+		--no-deps --no-build-isolation --use-pep517 -e .
+	touch $(STAMP)
+
+run: setup
+	$(VENV)/bin/gear-kinematics sweep --out sweep.csv
+	$(VENV)/bin/gear-kinematics dyad
+
+lint: setup
+	$(VENV)/bin/ruff check gear_kinematics test bench setup.py
+	$(VENV)/bin/mypy
+
+test: setup lint
+	$(PY) -m pytest -q test
+
+bench: setup
+	$(PY) bench/bench_solve.py
+
+clean:
+	rm -rf build install log .pytest_cache .mypy_cache .ruff_cache

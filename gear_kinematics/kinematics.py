@@ -1,0 +1,385 @@
+"""Closed-form positions, velocities and accelerations of every mobile joint (Section 2.1).
+
+The single input is the actuator length s = |AB|. Triangle ABC gives B and the block angle
+beta (Eqs. 1-4); the rigid block turns about C with beta, so every block joint is a constant
+offset rotated by beta (Eqs. 7-18, 24-27); the guiding dyad GH-HI closes on I and gives H
+(Eqs. 13-14, 22-23).
+
+Derivatives are exact, not numerical. Differentiating the loop closures |B - A| = s and
+|H - I| = h once and twice gives (with J the +90 degree rotation, w = B - C, m = B - A,
+p = H - G, q = H - I)::
+
+    beta_dot  = s s_dot / (m . J w)
+    beta_ddot = (s_dot^2 + s s_ddot - beta_dot^2 (b^2 - m . w)) / (m . J w)
+    eta_dot   = q . I_dot / (q . J p)
+    eta_ddot  = (q . I_ddot + eta_dot^2 q . p - |H_dot - I_dot|^2) / (q . J p)
+
+where eta is the direction of G->H. A block joint P then moves with
+P_dot = beta_dot J (P - C) and P_ddot = beta_ddot J (P - C) - beta_dot^2 (P - C), and
+H_dot = eta_dot J p, H_ddot = eta_ddot J p - eta_dot^2 p. The denominators vanish exactly
+at the dead centres of triangle ABC and of the dyad, which :func:`solve` refuses.
+
+One kernel serves both the scalar call (plain floats and :mod:`math`, the node's per-message
+path) and the vectorised call (numpy arrays over a leading stations axis).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+import math
+from typing import Any, Callable
+
+import numpy as np
+import numpy.typing as npt
+
+from gear_kinematics.errors import AssemblyError
+from gear_kinematics.geometry import BLOCK_JOINTS, Geometry, MOBILE_JOINTS, SolverConstants
+
+FloatArray = npt.NDArray[np.float64]
+
+#: The nine orientation angles of Table 2, in the order the sweep CSV uses.
+ANGLES = ('alpha', 'beta', 'delta', 'epsilon', 'nu', 'lambda', 'gamma', 'tau', 'sigma')
+
+# Row of each joint in the (9, 2, ...) arrays: the block joints first, then H.
+_STORAGE_ORDER = BLOCK_JOINTS + ('H',)
+_ROW = {name: i for i, name in enumerate(_STORAGE_ORDER)}
+_ANGLE_ROW = {name: i for i, name in enumerate(ANGLES)}
+_DEG = 180.0 / math.pi
+_I_ROW = BLOCK_JOINTS.index('I')
+
+REASON_ABC = 'triangle ABC does not close (actuator length out of reach of BC)'
+REASON_DYAD = 'guiding dyad GH-HI cannot close on I (d2 out of [|g - h|, g + h])'
+REASON_INPUT = 'actuator length and its rates must be finite numbers'
+
+
+class JointArrays(Mapping[str, FloatArray]):
+    """Read-only mapping joint name -> array of shape (N, 2) (or (2,) for a scalar call).
+
+    A view into one array of shape (9, 2, N) (or (9, 2)), available as :attr:`data`, whose
+    rows follow :data:`STORAGE_ORDER`.
+    """
+
+    __slots__ = ('data',)
+
+    def __init__(self, data: FloatArray) -> None:
+        self.data = data
+
+    def __getitem__(self, name: str) -> FloatArray:
+        return self.data[_ROW[name]].T
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(MOBILE_JOINTS)
+
+    def __len__(self) -> int:
+        return len(MOBILE_JOINTS)
+
+
+class AngleArrays(Mapping[str, FloatArray]):
+    """Read-only mapping angle name (:data:`ANGLES`) -> array of shape (N,) (or scalar)."""
+
+    __slots__ = ('data',)
+
+    def __init__(self, data: FloatArray) -> None:
+        self.data = data
+
+    def __getitem__(self, name: str) -> FloatArray:
+        return self.data[_ANGLE_ROW[name]]  # type: ignore[no-any-return]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(ANGLES)
+
+    def __len__(self) -> int:
+        return len(ANGLES)
+
+
+#: Row order of :attr:`JointArrays.data`.
+STORAGE_ORDER = _STORAGE_ORDER
+
+
+@dataclass(frozen=True)
+class Solution:
+    """The full kinematic state at one or more stations.
+
+    Shapes are (N,) per quantity and (N, 2) per joint vector for an array input of N stations;
+    () and (2,) for a scalar input. Units are the paper's: mm, mm/s, mm/s^2, degrees, deg/s.
+    Angles of atan2 origin (alpha, beta, nu, lambda) lie in (-180, 180]; the others are the
+    linear functions of beta of Eqs. (11), (12), (21), (28), (29). Use :func:`unwrap_deg` to
+    make them continuous along a stroke (Section 3.1).
+    """
+
+    s_mm: FloatArray
+    s_dot_mm_s: FloatArray
+    s_ddot_mm_s2: FloatArray
+    position: JointArrays
+    velocity: JointArrays
+    acceleration: JointArrays
+    angle_deg: AngleArrays
+    angle_rate_deg_s: AngleArrays
+    d2_mm: FloatArray
+    d2_rate_mm_s: FloatArray
+    mu_H_deg: FloatArray
+    mu_B_deg: FloatArray
+
+
+def unwrap_deg(angle_deg: npt.ArrayLike, axis: int = -1) -> FloatArray:
+    """Unwrap angles in degrees along ``axis`` by multiples of 360 (Section 3.1)."""
+    return np.unwrap(np.asarray(angle_deg, dtype=float), period=360.0, axis=axis)
+
+
+class _ScalarOps:
+    """Plain-float operations: the per-message path, free of numpy call overhead."""
+
+    sqrt = staticmethod(math.sqrt)
+    atan2 = staticmethod(math.atan2)
+
+    @staticmethod
+    def require(ok: Any, s: Any, reason: str) -> None:
+        if not ok:
+            raise AssemblyError(0, float(s), reason)
+
+    @staticmethod
+    def block(k: SolverConstants, cb: float, sb: float, bd: float, bdd: float
+              ) -> tuple[list[tuple[float, float]], ...]:
+        bd2 = bd * bd
+        pos, vel, acc = [], [], []
+        for ox, oy in k.offsets:
+            rx = ox * cb - oy * sb
+            ry = ox * sb + oy * cb
+            pos.append((k.cx + rx, k.cy + ry))
+            vel.append((-bd * ry, bd * rx))
+            acc.append((-bdd * ry - bd2 * rx, bdd * rx - bd2 * ry))
+        return pos, vel, acc
+
+    @staticmethod
+    def finish(rows: tuple[list[tuple[float, float]], ...], h: tuple[tuple[float, float], ...],
+               angles: list[Any], rates: list[Any]) -> tuple[FloatArray, ...]:
+        vectors = np.array([r + [hv] for r, hv in zip(rows, h)])
+        return vectors[0], vectors[1], vectors[2], np.array(angles), np.array(rates)
+
+
+class _ArrayOps:
+    """Numpy operations over a leading stations axis."""
+
+    sqrt = staticmethod(np.sqrt)
+    atan2 = staticmethod(np.arctan2)
+
+    @staticmethod
+    def require(ok: Any, s: Any, reason: str) -> None:
+        if not np.all(ok):
+            station = int(np.argmin(ok))
+            raise AssemblyError(station, float(s[station]), reason)
+
+    @staticmethod
+    def block(k: SolverConstants, cb: FloatArray, sb: FloatArray, bd: FloatArray,
+              bdd: FloatArray) -> tuple[FloatArray, ...]:
+        n = cb.shape[0]
+        off = np.asarray(k.offsets)
+        pos = np.empty((9, 2, n))
+        vel = np.empty((9, 2, n))
+        acc = np.empty((9, 2, n))
+        rx = np.multiply.outer(off[:, 0], cb)
+        rx -= np.multiply.outer(off[:, 1], sb)
+        ry = np.multiply.outer(off[:, 0], sb)
+        ry += np.multiply.outer(off[:, 1], cb)
+        np.add(rx, k.cx, out=pos[:8, 0])
+        np.add(ry, k.cy, out=pos[:8, 1])
+        np.multiply(ry, -bd, out=vel[:8, 0])
+        np.multiply(rx, bd, out=vel[:8, 1])
+        bd2 = bd * bd
+        np.multiply(ry, -bdd, out=acc[:8, 0])
+        acc[:8, 0] -= rx * bd2
+        np.multiply(rx, bdd, out=acc[:8, 1])
+        acc[:8, 1] -= ry * bd2
+        return pos, vel, acc
+
+    @staticmethod
+    def finish(rows: tuple[FloatArray, ...], h: tuple[tuple[FloatArray, FloatArray], ...],
+               angles: list[Any], rates: list[Any]) -> tuple[FloatArray, ...]:
+        for full, (hx, hy) in zip(rows, h):
+            full[8, 0] = hx
+            full[8, 1] = hy
+        n = rows[0].shape[2]
+        return (rows[0], rows[1], rows[2],
+                np.stack([np.broadcast_to(a, (n,)) for a in angles]),
+                np.stack([np.broadcast_to(r, (n,)) for r in rates]))
+
+
+def _kernel(k: SolverConstants, s: Any, sd: Any, sdd: Any, ops: Any) -> tuple[Any, ...]:
+    """Evaluate the state for floats or arrays; see the module docstring for the equations."""
+    sqrt = ops.sqrt
+    # Triangle ABC (Eqs. 1-2): B on the circle (C, b) at distance s from A.
+    along = (s * s - k.b2 + k.d0 * k.d0) / (2.0 * k.d0)
+    off2 = s * s - along * along
+    ops.require(off2 > 0.0, s, REASON_ABC)
+    off = k.sign_b * sqrt(off2)
+    bx = k.ax + along * k.ux - off * k.uy
+    by = k.ay + along * k.uy + off * k.ux
+    wx = bx - k.cx
+    wy = by - k.cy
+    mx = bx - k.ax
+    my = by - k.ay
+    cr_b = wx * my - wy * mx                       # m . J w
+    m_dot_w = mx * wx + my * wy
+    bd = s * sd / cr_b                             # beta_dot, rad/s
+    bdd = (sd * sd + s * sdd - bd * bd * (k.b2 - m_dot_w)) / cr_b
+    cb = wx / k.b
+    sb = wy / k.b
+    rows = ops.block(k, cb, sb, bd, bdd)
+
+    # Guiding dyad (Eqs. 13-14, 22-23): H on circle (G, g) at distance h from I.
+    ix, iy = rows[0][_I_ROW]
+    ivx, ivy = rows[1][_I_ROW]
+    iax, iay = rows[2][_I_ROW]
+    gix = ix - k.gx
+    giy = iy - k.gy
+    d2 = sqrt(gix * gix + giy * giy)
+    along = (k.g2 - k.h2 + d2 * d2) / (2.0 * d2)
+    off2 = k.g2 - along * along
+    ops.require(off2 > 0.0, s, REASON_DYAD)
+    off = k.sign_h * sqrt(off2)
+    ux = gix / d2
+    uy = giy / d2
+    px = along * ux - off * uy                     # p = H - G
+    py = along * uy + off * ux
+    hx = k.gx + px
+    hy = k.gy + py
+    qx = hx - ix                                   # q = H - I
+    qy = hy - iy
+    cr_h = px * qy - py * qx                       # q . J p
+    ed = (qx * ivx + qy * ivy) / cr_h              # eta_dot
+    hvx = -ed * py
+    hvy = ed * px
+    rvx = hvx - ivx
+    rvy = hvy - ivy
+    edd = (qx * iax + qy * iay + ed * ed * (qx * px + qy * py)
+           - (rvx * rvx + rvy * rvy)) / cr_h
+    hax = -edd * py - ed * ed * px
+    hay = edd * px - ed * ed * py
+
+    # Orientation angles (Eqs. 3-4, 11-12, 19-21, 28-29) and their rates, in degrees.
+    beta = ops.atan2(wy, wx) * _DEG
+    delta = beta + k.delta_off_deg
+    gamma = delta + 90.0
+    tau = gamma - k.psi_deg
+    angles = [ops.atan2(-my, -mx) * _DEG,          # alpha: B->A
+              beta,                                 # beta: C->B
+              delta,                                # delta: C->I
+              beta - k.phi_deg + 180.0,             # epsilon: D->C
+              ops.atan2(-py, -px) * _DEG,           # nu: H->G
+              ops.atan2(qy, qx) * _DEG,             # lambda: I->H
+              gamma,                                # gamma: E->J
+              tau,                                  # tau: E->F
+              tau + 90.0]                           # sigma: F->K
+    h_len2 = k.h2
+    rates = [bd * m_dot_w / (s * s) * _DEG,         # alpha_dot: d/dt atan2 of A - B
+             bd * _DEG, bd * _DEG, bd * _DEG,       # beta, delta, epsilon turn with the block
+             ed * _DEG,                             # nu turns with G->H
+             (qx * rvy - qy * rvx) / h_len2 * _DEG,  # lambda_dot
+             bd * _DEG, bd * _DEG, bd * _DEG]       # gamma, tau, sigma
+    position, velocity, acceleration, angle, rate = ops.finish(
+        rows, ((hx, hy), (hvx, hvy), (hax, hay)), angles, rates)
+    d2_rate = (gix * ivx + giy * ivy) / d2
+    mu_b = ops.atan2(abs(cr_b), m_dot_w) * _DEG     # between B->A and B->C
+    mu_h = ops.atan2(abs(cr_h), px * qx + py * qy) * _DEG  # between H->G and H->I
+    return position, velocity, acceleration, angle, rate, d2, d2_rate, mu_h, mu_b
+
+
+def _check_finite(values: tuple[Any, ...], names: tuple[str, ...]) -> None:
+    for value, name in zip(values, names):
+        finite = np.isfinite(value)
+        if not np.all(finite):
+            station = int(np.argmin(finite)) if np.ndim(finite) else 0
+            bad = float(np.ravel(value)[station])
+            raise AssemblyError(station, bad, f'{name} must be a finite number, got {bad!r}')
+
+
+def solve(geometry: Geometry, s_mm: npt.ArrayLike, s_dot_mm_s: npt.ArrayLike = 0.0,
+          s_ddot_mm_s2: npt.ArrayLike = 0.0) -> Solution:
+    """Solve the linkage at one or many actuator lengths.
+
+    Parameters
+    ----------
+    geometry : Geometry
+        The mechanism (see :func:`gear_kinematics.load_geometry`).
+    s_mm : float or array-like, shape (N,)
+        Actuator length |AB| in mm.
+    s_dot_mm_s, s_ddot_mm_s2 : float or array-like, shape (N,)
+        Its first and second time derivatives, in mm/s and mm/s^2; broadcast against s_mm.
+
+    Returns
+    -------
+    Solution
+        Positions, velocities and accelerations of the nine mobile joints, the nine angles
+        and their rates, d2, mu_H and mu_B. A scalar s_mm gives scalar quantities and (2,)
+        vectors.
+
+    Raises
+    ------
+    AssemblyError
+        At the first station where an input is not finite, triangle ABC does not close or the
+        guiding dyad cannot reach I. No NaN is ever returned in its place.
+    """
+    k = geometry.solver_constants
+    if isinstance(s_mm, float) and isinstance(s_dot_mm_s, float) \
+            and isinstance(s_ddot_mm_s2, float):
+        if not (math.isfinite(s_mm) and math.isfinite(s_dot_mm_s)
+                and math.isfinite(s_ddot_mm_s2)):
+            _check_finite((s_mm, s_dot_mm_s, s_ddot_mm_s2), _RATE_NAMES)
+        ops: Any = _ScalarOps
+        s: Any = s_mm
+        sd: Any = s_dot_mm_s
+        sdd: Any = s_ddot_mm_s2
+    else:
+        s_arr = np.asarray(s_mm, dtype=float)
+        if s_arr.ndim == 0:
+            return solve(geometry, float(s_arr), float(np.asarray(s_dot_mm_s)),
+                         float(np.asarray(s_ddot_mm_s2)))
+        if s_arr.ndim != 1:
+            raise ValueError(f's_mm must be a scalar or have shape (N,), got {s_arr.shape}')
+        sd_arr = np.broadcast_to(np.asarray(s_dot_mm_s, dtype=float), s_arr.shape)
+        sdd_arr = np.broadcast_to(np.asarray(s_ddot_mm_s2, dtype=float), s_arr.shape)
+        _check_finite((s_arr, sd_arr, sdd_arr), _RATE_NAMES)
+        ops, s, sd, sdd = _ArrayOps, s_arr, sd_arr, sdd_arr
+    pos, vel, acc, angle, rate, d2, d2_rate, mu_h, mu_b = _kernel(k, s, sd, sdd, ops)
+    return Solution(
+        s_mm=s, s_dot_mm_s=sd, s_ddot_mm_s2=sdd,
+        position=JointArrays(pos), velocity=JointArrays(vel), acceleration=JointArrays(acc),
+        angle_deg=AngleArrays(angle), angle_rate_deg_s=AngleArrays(rate),
+        d2_mm=d2, d2_rate_mm_s=d2_rate, mu_H_deg=mu_h, mu_B_deg=mu_b)
+
+
+_RATE_NAMES = ('s_mm', 's_dot_mm_s', 's_ddot_mm_s2')
+
+
+def assembles(geometry: Geometry, s_mm: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+    """Mask of the stations at which the linkage assembles (both loops close), shape (N,)."""
+    k = geometry.solver_constants
+    s = np.asarray(s_mm, dtype=float)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        along = (s * s - k.b2 + k.d0 * k.d0) / (2.0 * k.d0)
+        ok_b = s * s - along * along > 0.0
+        d2 = d2_mm(geometry, np.where(ok_b, s, k.d0))
+        g, h = math.sqrt(k.g2), math.sqrt(k.h2)
+        ok_h = (d2 < g + h) & (d2 > abs(g - h))
+    return np.asarray(ok_b & ok_h & np.isfinite(s))
+
+
+def beta_rad(geometry: Geometry, s_mm: npt.ArrayLike) -> FloatArray:
+    """Block angle beta (direction of C->B, Eq. 4) in rad, for lengths where ABC closes."""
+    k = geometry.solver_constants
+    s = np.asarray(s_mm, dtype=float)
+    along = (s * s - k.b2 + k.d0 * k.d0) / (2.0 * k.d0)
+    off = k.sign_b * np.sqrt(s * s - along * along)
+    bx = k.ax + along * k.ux - off * k.uy
+    by = k.ay + along * k.uy + off * k.ux
+    return np.arctan2(by - k.cy, bx - k.cx)
+
+
+def d2_mm(geometry: Geometry, s_mm: npt.ArrayLike) -> FloatArray:
+    """Distance d2 = |GI| of Eq. (22) in mm; it depends on the driving loop only."""
+    k = geometry.solver_constants
+    delta = beta_rad(geometry, s_mm) + k.delta_off_rad
+    ix = k.cx + geometry.CI_mm * np.cos(delta)
+    iy = k.cy + geometry.CI_mm * np.sin(delta)
+    return np.hypot(ix - k.gx, iy - k.gy)
