@@ -21,9 +21,9 @@ def plot_dyad_domain(report: DyadReport, path: str | os.PathLike[str]) -> None:
     import matplotlib.pyplot as plt
 
     d_max, d_min, gamma = report.d2_max_mm, report.d2_min_mm, report.gamma_min_deg
-    centre = 0.5 * (report.g_mm + report.h_mm)
-    half = max(0.35 * centre, abs(report.g_mm - report.h_mm) + 20.0)
-    g = np.linspace(centre - half, centre + half, 600)
+    # From zero to past the stretch boundary, so all four boundaries of Eqs. 34-37 show.
+    top = 1.15 * max(d_max, report.g_mm, report.h_mm, report.corrective_g_mm)
+    g = np.linspace(1e-3, top, 800)
     gg, hh = np.meshgrid(g, g)
     c = math.cos(math.radians(gamma))
     fig, ax = plt.subplots(figsize=(7.0, 6.0), dpi=120)
