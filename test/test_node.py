@@ -1,0 +1,233 @@
+"""The live node over real rclpy and Fast DDS, the node in its own process (issue: live node).
+
+Each test starts `python -m gear_kinematics.node` as a child process and talks to it from an
+in-process probe on its own rclpy context; conftest.py isolates the DDS domain.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+import gear_kinematics as gk
+from gear_kinematics.si import JOINT_NAMES
+from ros_harness import node_process, probe, statuses
+
+GEOMETRY = gk.load_geometry()
+DYAD = 'gear_kinematics: Guiding dyad'
+INPUT = 'gear_kinematics: Actuator input'
+OK, WARN, ERROR, STALE = 0, 1, 2, 3
+
+
+def _wrap(angle: float) -> float:
+    return math.atan2(math.sin(angle), math.cos(angle))
+
+
+def _direction(frm: np.ndarray, to: np.ndarray) -> float:
+    d = to - frm
+    return math.atan2(d[1], d[0])
+
+
+def _interior(at: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    u, v = a - at, b - at
+    return math.atan2(abs(u[0] * v[1] - u[1] * v[0]), float(u @ v))
+
+
+def test_generate_mode_rate_and_values(tmp_path):
+    """Generate mode: joint_states at rate_hz +-10 %, each matching the model at its s.
+
+    Values are checked two ways at the published actuator length: against the library
+    (gk.solve, converted to SI), and against an independent geometric check built from the
+    published Cartesian positions alone (distances of Table 2, atan2 directions, interior
+    angles), which does not use the closed form.
+    """
+    rate_hz = 50.0
+    with probe() as p, node_process(tmp_path, {'rate_hz': rate_hz, 'hold_s': 0.2}) as node:
+        js = p.subscribe(JointState, 'joint_states')
+        joints = p.subscribe(MultiDOFJointTrajectory, 'mechanism/joints')
+        assert p.spin_until(lambda: len(js) > 5, 20.0), node.output()
+        start = len(js)
+        t0 = time.monotonic()
+        p.spin_for(3.0)
+        elapsed = time.monotonic() - t0
+        received = len(js) - start
+        assert node.alive()
+    measured_hz = received / elapsed
+    assert abs(measured_hz - rate_hz) <= 0.1 * rate_hz, measured_hz
+
+    by_stamp = {(m.header.stamp.sec, m.header.stamp.nanosec): m for _, m in joints}
+    g = GEOMETRY
+    a_m, c_m, g_m = (np.array(xy) * 1e-3 for xy in (g.A_mm, g.C_mm, g.G_mm))
+    checked = 0
+    for _, msg in js[start:]:
+        assert list(msg.name) == list(JOINT_NAMES)
+        assert np.all(np.isfinite(msg.position)) and np.all(np.isfinite(msg.velocity))
+        s_m = msg.position[0]
+        sol = gk.solve(g, s_m * 1e3, msg.velocity[0] * 1e3)
+        # Library: the same model at the published s.
+        assert msg.position[2] == pytest.approx(math.radians(float(sol.angle_deg['beta'])),
+                                                abs=1e-12)
+        assert msg.position[6] == pytest.approx(math.radians(float(sol.mu_H_deg)), abs=1e-12)
+        assert msg.position[4] == pytest.approx(math.radians(float(sol.mu_B_deg)), abs=1e-12)
+        cart = by_stamp.get((msg.header.stamp.sec, msg.header.stamp.nanosec))
+        if cart is None:  # its mechanism/joints twin was still in flight when spinning stopped
+            continue
+        assert list(cart.joint_names) == list(gk.MOBILE_JOINTS)
+        pos = {name: np.array([t.translation.x, t.translation.y])
+               for name, t in zip(cart.joint_names, cart.points[0].transforms)}
+        for name in gk.MOBILE_JOINTS:
+            assert np.allclose(pos[name], sol.position[name] * 1e-3, atol=1e-12)
+        # Independent: the published positions satisfy the linkage's distances ...
+        assert np.linalg.norm(pos['B'] - a_m) == pytest.approx(s_m, abs=1e-9)      # |AB| = s
+        assert np.linalg.norm(pos['B'] - c_m) == pytest.approx(g.BC_mm * 1e-3, abs=1e-9)
+        assert np.linalg.norm(pos['H'] - g_m) == pytest.approx(g.GH_mm * 1e-3, abs=1e-9)
+        assert np.linalg.norm(pos['H'] - pos['I']) == pytest.approx(g.HI_mm * 1e-3, abs=1e-9)
+        assert np.linalg.norm(pos['I'] - c_m) == pytest.approx(g.CI_mm * 1e-3, abs=1e-9)
+        # ... and the joint angles are the directions and interior angles of those positions.
+        assert _wrap(msg.position[1] - _direction(a_m, pos['B'])) == pytest.approx(0, abs=1e-9)
+        assert _wrap(msg.position[2] - _direction(c_m, pos['B'])) == pytest.approx(0, abs=1e-9)
+        assert _wrap(msg.position[3] - _direction(g_m, pos['H'])) == pytest.approx(0, abs=1e-9)
+        assert msg.position[4] == pytest.approx(_interior(pos['B'], a_m, c_m), abs=1e-9)
+        assert msg.position[5] == pytest.approx(_interior(pos['I'], c_m, pos['H']), abs=1e-9)
+        assert msg.position[6] == pytest.approx(_interior(pos['H'], g_m, pos['I']), abs=1e-9)
+        checked += 1
+    assert checked >= 0.9 * rate_hz * 3.0
+
+
+def _collect_valid(js, s_m):
+    return [m for _, m in js if abs(m.position[0] - s_m) < 1e-12]
+
+
+@pytest.mark.parametrize('bad_m, what', [
+    (math.nan, 'nan'), (math.inf, 'inf'), (-math.inf, '-inf'), (-0.5, '-0.5'), (0.0, '0.0'),
+    (0.30, '0.3'),      # triangle ABC does not close: s < |AC| - BC = 434.28 mm
+    (0.70, '0.7'),      # triangle ABC does not close: s > |AC| + BC = 683.27 mm
+    (0.436, '0.436'),   # ABC closes but d2 > g + h: the dyad is past its stretch dead centre
+])
+def test_subscribe_mode_bad_input(tmp_path, bad_m, what):
+    """Subscribe mode: bad input never becomes a state; ERROR naming it, then recovery."""
+    with probe() as p, node_process(tmp_path, {'mode': 'subscribe'}) as node:
+        pub = p.node.create_publisher(Float64, 'actuator/length', 100)
+        js = p.subscribe(JointState, 'joint_states')
+        diags = p.subscribe(DiagnosticArray, '/diagnostics', depth=100)
+        assert p.spin_until(lambda: pub.get_subscription_count() > 0
+                            and p.node.count_publishers('joint_states') > 0, 20.0)
+        valid = (0.50, 0.51)
+        pub.publish(Float64(data=valid[0]))
+        assert p.spin_until(lambda: _collect_valid(js, valid[0]), 5.0), node.output()
+        n_before = len(js)
+        n_diag = len(diags)
+        pub.publish(Float64(data=bad_m))
+
+        def error_named() -> bool:
+            for _, arr in diags[n_diag:]:
+                level, message, _ = statuses(arr).get(INPUT, (None, '', {}))
+                if level == ERROR and what in message:
+                    return True
+            return False
+
+        assert p.spin_until(error_named, 5.0), [statuses(a) for _, a in diags[n_diag:]]
+        assert len(js) == n_before  # nothing was published for the bad sample
+        assert node.alive()
+        pub.publish(Float64(data=valid[1]))
+        assert p.spin_until(lambda: _collect_valid(js, valid[1]), 5.0)
+        assert p.spin_until(lambda: statuses(diags[-1][1]).get(INPUT, (None,))[0] == OK, 3.0)
+        assert node.alive()
+        for _, msg in js:
+            assert np.all(np.isfinite(msg.position)) and np.all(np.isfinite(msg.velocity))
+        code, _ = node.stop()
+    assert code == 0
+    assert 'Traceback' not in node.output()
+
+
+def test_dyad_error_at_dead_centre_input(tmp_path):
+    """A length where triangle ABC closes but d2 > g + h raises the dyad status to ERROR."""
+    with probe() as p, node_process(tmp_path, {'mode': 'subscribe'}) as node:
+        pub = p.node.create_publisher(Float64, 'actuator/length', 100)
+        diags = p.subscribe(DiagnosticArray, '/diagnostics', depth=100)
+        assert p.spin_until(lambda: pub.get_subscription_count() > 0, 20.0)
+        pub.publish(Float64(data=0.436))
+        assert p.spin_until(lambda: any(statuses(a).get(DYAD, (None,))[0] == ERROR
+                                        for _, a in diags), 5.0), node.output()
+        status = next(statuses(a)[DYAD] for _, a in diags if DYAD in statuses(a)
+                      and statuses(a)[DYAD][0] == ERROR)
+        assert 'stretch dead centre' in status[1]
+        assert float(status[2]['stretch_margin_m']) < 0.0
+
+
+def test_stale_input(tmp_path):
+    """Subscribe mode: STALE with no input, OK while fed, STALE again after input_timeout_s."""
+    with probe() as p, node_process(tmp_path, {'mode': 'subscribe',
+                                               'input_timeout_s': 0.3}) as node:
+        pub = p.node.create_publisher(Float64, 'actuator/length', 100)
+        diags = p.subscribe(DiagnosticArray, '/diagnostics', depth=100)
+        assert p.spin_until(lambda: any(statuses(a).get(INPUT, (None,))[0] == STALE
+                                        for _, a in diags), 20.0), node.output()
+        assert p.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
+        for i in range(25):
+            pub.publish(Float64(data=0.50 + 1e-4 * i))
+            p.spin_for(0.02)
+        assert statuses(diags[-1][1])[INPUT][0] == OK
+        fed_at = len(diags)
+        p.spin_for(1.2)
+        levels = [statuses(a)[INPUT][0] for _, a in diags[fed_at:] if INPUT in statuses(a)]
+        assert STALE in levels, levels
+        assert node.alive()
+
+
+def test_generate_mode_dyad_warn_at_wheel_down_then_ok(tmp_path):
+    """Generate mode: the dyad is WARN at wheel-down (mu_H 163.9 > 145 deg, Section 3.4),
+    OK once the criterion holds (after the first 0.168 s of the stroke)."""
+    with probe() as p, node_process(tmp_path, {'hold_s': 1.5, 'rate_hz': 100.0}) as node:
+        diags = p.subscribe(DiagnosticArray, '/diagnostics', depth=100)
+        assert p.spin_until(lambda: any(statuses(a).get(DYAD, (None,))[0] == WARN
+                                        for _, a in diags), 20.0), node.output()
+        assert p.spin_until(lambda: statuses(diags[-1][1]).get(DYAD, (None,))[0] == OK, 6.0)
+        warn = next(statuses(a)[DYAD] for _, a in diags if statuses(a)[DYAD][0] == WARN)
+        assert math.degrees(float(warn[2]['mu_H_rad'])) == pytest.approx(163.9, abs=0.05)
+        for _, arr in diags:
+            for status in arr.status:
+                assert status.name.startswith('gear_kinematics: ')
+                assert status.hardware_id
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_signals_end_cleanly(tmp_path, sig):
+    """SIGINT and SIGTERM end the node with exit 0 within 2 s."""
+    with probe() as p, node_process(tmp_path, {'rate_hz': 200.0}) as node:
+        js = p.subscribe(JointState, 'joint_states')
+        assert p.spin_until(lambda: len(js) > 3, 20.0), node.output()
+        code, took = node.stop(sig)
+    assert code == 0
+    assert took < 2.0
+    assert 'Traceback' not in node.output()
+
+
+def test_bad_config_exits_with_one_line(tmp_path):
+    """A bad config file at start: one clear log line, non-zero exit, no traceback."""
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('links_mm: {BC: -1}\n')
+    with node_process(tmp_path, {'config': str(bad)}) as node:
+        code = node.process.wait(timeout=20)
+        out = node.output()
+    assert code != 0
+    assert 'Traceback' not in out
+    lines = [line for line in out.splitlines() if line.strip()]
+    assert len(lines) == 1, out
+    assert str(bad) in lines[0] and 'fixed_joints_mm' in lines[0]
+
+
+def test_out_of_range_parameter_rejected_at_start(tmp_path):
+    """A parameter outside its descriptor's range stops the node with a one-line reason."""
+    with node_process(tmp_path, {'rate_hz': -5.0}) as node:
+        code = node.process.wait(timeout=20)
+        out = node.output()
+    assert code != 0 and 'rate_hz' in out and 'Traceback' not in out
