@@ -231,3 +231,50 @@ def test_out_of_range_parameter_rejected_at_start(tmp_path):
         code = node.process.wait(timeout=20)
         out = node.output()
     assert code != 0 and 'rate_hz' in out and 'Traceback' not in out
+
+
+def test_sim_time_generate_follows_clock(tmp_path):
+    """use_sim_time: the generated law follows /clock (here 10x real time) and every stamp is
+    sim time, so a full 8 s stroke passes in under a second of wall time."""
+    from rosgraph_msgs.msg import Clock
+    params = {'use_sim_time': True, 'hold_s': 0.0, 'rate_hz': 100.0}
+    with probe() as p, node_process(tmp_path, params) as node:
+        clock_pub = p.node.create_publisher(Clock, '/clock', 10)
+        js = p.subscribe(JointState, 'joint_states')
+        assert p.spin_until(lambda: clock_pub.get_subscription_count() > 0, 20.0)
+        sim_ns = 1_000_000_000
+        # Until the node is on the clock, tick slowly; then run 8.5 sim s at 10x.
+        while not js:
+            clock_pub.publish(Clock(clock=_time_msg(sim_ns)))
+            p.spin_for(0.02)
+            sim_ns += 10_000_000
+            assert sim_ns < 60_000_000_000, node.output()
+        first_stamp_ns = _ns(js[0][1].header.stamp)
+        wall_start = time.monotonic()
+        end_ns = sim_ns + 8_500_000_000
+        while sim_ns < end_ns:
+            sim_ns += 10_000_000
+            clock_pub.publish(Clock(clock=_time_msg(sim_ns)))
+            p.spin_for(0.001)
+        p.spin_for(0.2)
+        wall_s = time.monotonic() - wall_start
+        assert node.alive()
+    stamps = [_ns(m.header.stamp) for _, m in js]
+    s_mm = [m.position[0] * 1e3 for _, m in js]
+    assert wall_s < 1.5  # 8.5 sim s at 10x is 0.85 s wall, plus spin overhead
+    assert all(first_stamp_ns <= t <= sim_ns for t in stamps)  # sim stamps, not wall clock
+    assert max(s_mm) == pytest.approx(GEOMETRY.s_end_mm, abs=1e-6)  # the stroke completed
+    # The law in sim time: s = s0 + rate (t - t_start) wherever it is moving.
+    t0 = first_stamp_ns
+    for t, s in zip(stamps, s_mm):
+        expected = min(GEOMETRY.s0_mm + GEOMETRY.rate_mm_s * (t - t0) * 1e-9, GEOMETRY.s_end_mm)
+        assert s == pytest.approx(expected, abs=1e-6)
+
+
+def _time_msg(ns: int):
+    from builtin_interfaces.msg import Time
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def _ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
