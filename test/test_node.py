@@ -278,3 +278,31 @@ def _time_msg(ns: int):
 
 def _ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def test_parameter_updates_validated(tmp_path):
+    """Runtime parameter updates: read-only and out-of-range values are refused with a
+    reason; a valid frame_id change takes effect on the next message."""
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    with probe() as p, node_process(tmp_path, {'rate_hz': 50.0}) as node:
+        js = p.subscribe(JointState, 'joint_states')
+        client = AsyncParameterClient(p.node, 'gear_kinematics')
+        assert client.wait_for_services(timeout_sec=20.0), node.output()
+
+        def set_one(name, value):
+            future = client.set_parameters([Parameter(name, value=value)])
+            assert p.spin_until(future.done, 10.0)
+            return future.result().results[0]
+
+        refused = {name: set_one(name, value) for name, value in
+                   (('mode', 'subscribe'), ('hold_s', -1.0), ('frame_id', ''),
+                    ('rate_hz', 10.0))}
+        for name, result in refused.items():
+            assert not result.successful, name
+            assert result.reason, name
+        assert 'frame_id must not be empty' in refused['frame_id'].reason
+        assert set_one('frame_id', 'fuselage').successful
+        n = len(js)
+        assert p.spin_until(lambda: len(js) > n + 3, 5.0)
+        assert js[-1][1].header.frame_id == 'fuselage'
