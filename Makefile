@@ -15,9 +15,9 @@ $(STAMP): requirements.txt setup.py package.xml
 		--no-deps --no-build-isolation --use-pep517 -e .
 	touch $(STAMP)
 
+# The main job: the node on the embedded Table 2 geometry, generate mode, until Ctrl-C.
 run: setup
-	$(VENV)/bin/gear-kinematics sweep --out sweep.csv
-	$(VENV)/bin/gear-kinematics dyad
+	$(PY) -m gear_kinematics.node
 
 lint: setup
 	$(VENV)/bin/ruff check gear_kinematics test bench setup.py
