@@ -172,7 +172,8 @@ def main() -> int:
               f'{answered}/{sent} |')
     ratio = med('node', 'p50_ms') / med('relay', 'p50_ms')
     every = all(r.answered == r.sent for r in rounds if r.target.startswith('node'))
-    print(f'\nnode p50 / relay p50 = {ratio:.2f}  (target <= 3): {"PASS" if ratio <= 3 else "FAIL"}')
+    verdict = 'PASS' if ratio <= 3 else 'FAIL'
+    print(f'\nnode p50 / relay p50 = {ratio:.2f}  (target <= 3): {verdict}')
     p99 = med('node', 'p99_ms')
     print(f'node p99 = {p99:.3f} ms  (target <= 5 ms): {"PASS" if p99 <= 5.0 else "FAIL"}')
     print(f'every sample answered: {"PASS" if every else "FAIL"}')

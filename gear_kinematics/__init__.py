@@ -8,8 +8,7 @@ numpy and works in the paper's mm and degrees; the ROS 2 node lives in
 from gear_kinematics.config import load_geometry
 from gear_kinematics.errors import AssemblyError, ConfigError, GearKinematicsError
 from gear_kinematics.geometry import Geometry, MOBILE_JOINTS
-from gear_kinematics.kinematics import (ANGLES, assembles, d2_mm, Solution, solve,
-                                        unwrap_deg)
+from gear_kinematics.kinematics import ANGLES, assembles, d2_mm, Solution, solve, unwrap_deg
 
 __all__ = [
     'ANGLES', 'AssemblyError', 'ConfigError', 'GearKinematicsError', 'Geometry',

@@ -1,5 +1,6 @@
-"""Actuator inputs of the node: the generated stroke law, and the rate estimator for a
-measured length. Pure Python (the node calls both once per message).
+"""Actuator inputs of the node: the generated stroke law and the rate estimator.
+
+Pure Python: the node calls both once per message.
 """
 
 from __future__ import annotations

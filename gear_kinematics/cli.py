@@ -146,6 +146,11 @@ def build_parser() -> argparse.ArgumentParser:
     dyad.add_argument('--json', action='store_true', help='print one JSON object')
     dyad.add_argument('--plot', metavar='F.png', help='draw the admissible (g, h) domain')
     dyad.set_defaults(func=_cmd_dyad)
+
+    from gear_kinematics.compare import add_compare_parser
+    from gear_kinematics.figures import add_plot_parser
+    add_compare_parser(sub, config_help)
+    add_plot_parser(sub, config_help)
     return parser
 
 

@@ -83,7 +83,7 @@ def _sections(data: Any) -> dict[str, Mapping[str, Any]]:
             raise ConfigError(f'{section}: expected a mapping, got {body!r}')
         for key in body:
             if key not in required + optional:
-                raise ConfigError(f'unknown key {section}.{key} '
+                raise ConfigError(f'unknown key {f"{section}.{key}"!r} '
                                   f'(expected {", ".join(required + optional)})')
         for key in required:
             if key not in body:
@@ -119,7 +119,8 @@ def geometry_from_mapping(data: Any) -> Geometry:
             raise ConfigError(f'fixed_joints_mm: {a} and {b} coincide at {list(fixed[a])}')
     geometry = Geometry(
         A_mm=fixed['A'], C_mm=fixed['C'], G_mm=fixed['G'],
-        **{f'{name}_mm': value for name, value in links.items()},
+        BC_mm=links['BC'], CD_mm=links['CD'], CI_mm=links['CI'], JE_mm=links['JE'],
+        EF_mm=links['EF'], GH_mm=links['GH'], HI_mm=links['HI'], KL_mm=links['KL'],
         theta_deg=angles['theta'], phi_deg=angles['phi'], psi_deg=angles['psi'],
         s0_mm=s0, rate_mm_s=rate, stroke_time_s=stroke_time, gamma_min_deg=gamma_min,
         **branches)
@@ -142,20 +143,20 @@ def check_stroke(geometry: Geometry) -> None:
                 f'actuator: s = {s:.3f} mm at t = {t_s:g} s is outside ({lo:.3f}, {hi:.3f}) mm'
                 f', where {REASON_ABC}')
     from gear_kinematics.dyad import d2_extremes  # dyad builds on kinematics, as does this
-    t_s = np.linspace(0.0, geometry.stroke_time_s, _CHECK_STATIONS)
     extremes = d2_extremes(geometry)
-    t_s = np.concatenate([t_s, [extremes.t_max_s, extremes.t_min_s]])
-    d2 = d2_mm(geometry, geometry.s_at(t_s))
+    stations_s = np.concatenate([np.linspace(0.0, geometry.stroke_time_s, _CHECK_STATIONS),
+                                 [extremes.t_max_s, extremes.t_min_s]])
+    d2 = d2_mm(geometry, geometry.s_at(stations_s))
     g, h = geometry.GH_mm, geometry.HI_mm
     far = np.flatnonzero(d2 >= g + h)
     near = np.flatnonzero(d2 <= abs(g - h))
     for idx, limit, name in ((far, f'g + h = {g + h:.3f}', 'beyond'),
                              (near, f'|g - h| = {abs(g - h):.3f}', 'below')):
         if idx.size:
-            i = int(idx[np.argmin(t_s[idx])])
+            i = int(idx[np.argmin(stations_s[idx])])
             raise ConfigError(
-                f'dyad: d2 = {d2[i]:.3f} mm at t = {t_s[i]:.3f} s (s = '
-                f'{geometry.s_at(t_s[i]):.3f} mm) is {name} {limit} mm: the guiding dyad '
+                f'dyad: d2 = {d2[i]:.3f} mm at t = {stations_s[i]:.3f} s (s = '
+                f'{geometry.s_at(stations_s[i]):.3f} mm) is {name} {limit} mm: the guiding dyad '
                 'GH-HI cannot close')
 
 

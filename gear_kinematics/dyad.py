@@ -71,9 +71,9 @@ class DyadReport:
 
 def interior_angle_deg(d2: npt.ArrayLike, g_mm: float, h_mm: float) -> FloatArray:
     """Interior angle at H between H->G and H->I from d2 by the law of cosines, in degrees."""
-    d2 = np.asarray(d2, dtype=float)
-    cos_mu = (g_mm * g_mm + h_mm * h_mm - d2 * d2) / (2.0 * g_mm * h_mm)
-    return np.degrees(np.arccos(np.clip(cos_mu, -1.0, 1.0)))
+    d2_arr = np.asarray(d2, dtype=float)
+    cos_mu = (g_mm * g_mm + h_mm * h_mm - d2_arr * d2_arr) / (2.0 * g_mm * h_mm)
+    return np.asarray(np.degrees(np.arccos(np.clip(cos_mu, -1.0, 1.0))), dtype=float)
 
 
 def reach_for_angle_mm(g_mm: float, h_mm: float, mu_deg: float) -> float:
@@ -149,7 +149,8 @@ def violation_intervals_s(geometry: Geometry, g_mm: float, h_mm: float,
     edges = np.concatenate([[t[0]], _bisect(margin, t[change], t[change + 1]), [t[-1]]])
     mids = 0.5 * (edges[:-1] + edges[1:])
     bad = margin(mids) < 0.0
-    return tuple((float(a), float(b)) for a, b, v in zip(edges[:-1], edges[1:], bad) if v)
+    return tuple((float(a), float(b))
+                 for a, b, v in zip(edges[:-1], edges[1:], bad, strict=True) if v)
 
 
 def analyse_dyad(geometry: Geometry, gamma_min_deg: float | None = None,

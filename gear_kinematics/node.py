@@ -17,6 +17,12 @@ from typing import Any
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Transform, Twist
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 import rclpy
 from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -24,8 +30,6 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Float64
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
@@ -37,7 +41,7 @@ from gear_kinematics.config import default_config_path, load_geometry
 from gear_kinematics.errors import AssemblyError, GearKinematicsError
 from gear_kinematics.geometry import MOBILE_JOINTS
 from gear_kinematics.kinematics import d2_mm, REASON_DYAD, solve
-from gear_kinematics.si import JOINT_NAMES, M_PER_MM, StateSI, state_si
+from gear_kinematics.si import JOINT_NAMES, M_PER_MM, state_si, StateSI
 
 NODE_NAME = 'gear_kinematics'
 HARDWARE_ID = 'landing_gear_retraction_linkage'
@@ -284,7 +288,7 @@ class GearKinematicsNode(Node):
         point = msg.points[0]
         for transform, velocity, acceleration, p, v, a in zip(
                 point.transforms, point.velocities, point.accelerations,
-                state.position_m, state.velocity_m_s, state.acceleration_m_s2):
+                state.position_m, state.velocity_m_s, state.acceleration_m_s2, strict=True):
             translation = transform.translation
             translation.x, translation.y = p
             linear = velocity.linear
@@ -323,12 +327,12 @@ class GearKinematicsNode(Node):
         g = self.geometry
         where = {name: (xy[0] * M_PER_MM, xy[1] * M_PER_MM)
                  for name, xy in (('A', g.A_mm), ('C', g.C_mm), ('G', g.G_mm))}
-        where.update(zip(MOBILE_JOINTS, (tuple(p) for p in state.position_m)))
+        where.update(zip(MOBILE_JOINTS, (tuple(p) for p in state.position_m), strict=True))
         lines, joints, *texts = self._markers.markers
         for k, (a, b) in enumerate(LINKS):
             for point, name in ((lines.points[2 * k], a), (lines.points[2 * k + 1], b)):
                 point.x, point.y = where[name]
-        for point, text, name in zip(joints.points, texts, self._marker_names):
+        for point, text, name in zip(joints.points, texts, self._marker_names, strict=True):
             point.x, point.y = where[name]
             text.pose.position.x, text.pose.position.y = where[name]
             text.pose.position.z = 0.03

@@ -9,7 +9,7 @@ import numpy as np
 import numpy.typing as npt
 
 from gear_kinematics.geometry import Geometry, MOBILE_JOINTS
-from gear_kinematics.kinematics import ANGLES, solve, Solution, unwrap_deg
+from gear_kinematics.kinematics import ANGLES, Solution, solve, unwrap_deg
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -122,7 +122,7 @@ def probe(name: str = 'probe') -> Iterator[Probe]:
 
 
 def statuses(diagnostic_array: Any) -> dict[str, tuple[int, str, dict[str, str]]]:
-    """name -> (level, message, values) of one DiagnosticArray."""
+    """Map each status name of a DiagnosticArray to (level, message, values)."""
     out = {}
     for status in diagnostic_array.status:
         level = status.level[0] if isinstance(status.level, bytes) else int(status.level)

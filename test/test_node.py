@@ -13,13 +13,13 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
+from ros_harness import node_process, probe, statuses
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 import gear_kinematics as gk
 from gear_kinematics.si import JOINT_NAMES
-from ros_harness import node_process, probe, statuses
 
 GEOMETRY = gk.load_geometry()
 DYAD = 'gear_kinematics: Guiding dyad'
@@ -82,7 +82,7 @@ def test_generate_mode_rate_and_values(tmp_path):
             continue
         assert list(cart.joint_names) == list(gk.MOBILE_JOINTS)
         pos = {name: np.array([t.translation.x, t.translation.y])
-               for name, t in zip(cart.joint_names, cart.points[0].transforms)}
+               for name, t in zip(cart.joint_names, cart.points[0].transforms, strict=True)}
         for name in gk.MOBILE_JOINTS:
             assert np.allclose(pos[name], sol.position[name] * 1e-3, atol=1e-12)
         # Independent: the published positions satisfy the linkage's distances ...
@@ -184,8 +184,11 @@ def test_stale_input(tmp_path):
 
 
 def test_generate_mode_dyad_warn_at_wheel_down_then_ok(tmp_path):
-    """Generate mode: the dyad is WARN at wheel-down (mu_H 163.9 > 145 deg, Section 3.4),
-    OK once the criterion holds (after the first 0.168 s of the stroke)."""
+    """Generate mode: WARN at wheel-down, OK once the gamma_min criterion holds.
+
+    At wheel-down mu_H = 163.9 deg > 145 deg (Section 3.4); the criterion holds after the
+    first 0.168 s of the stroke.
+    """
     with probe() as p, node_process(tmp_path, {'hold_s': 1.5, 'rate_hz': 100.0}) as node:
         diags = p.subscribe(DiagnosticArray, '/diagnostics', depth=100)
         assert p.spin_until(lambda: any(statuses(a).get(DYAD, (None,))[0] == WARN
@@ -234,8 +237,10 @@ def test_out_of_range_parameter_rejected_at_start(tmp_path):
 
 
 def test_sim_time_generate_follows_clock(tmp_path):
-    """use_sim_time: the generated law follows /clock (here 10x real time) and every stamp is
-    sim time, so a full 8 s stroke passes in under a second of wall time."""
+    """use_sim_time: the generated law follows /clock, and every stamp is sim time.
+
+    With /clock at 10x real time a full 8 s stroke passes in under a second of wall time.
+    """
     from rosgraph_msgs.msg import Clock
     params = {'use_sim_time': True, 'hold_s': 0.0, 'rate_hz': 100.0}
     with probe() as p, node_process(tmp_path, params) as node:
@@ -266,7 +271,7 @@ def test_sim_time_generate_follows_clock(tmp_path):
     assert max(s_mm) == pytest.approx(GEOMETRY.s_end_mm, abs=1e-6)  # the stroke completed
     # The law in sim time: s = s0 + rate (t - t_start) wherever it is moving.
     t0 = first_stamp_ns
-    for t, s in zip(stamps, s_mm):
+    for t, s in zip(stamps, s_mm, strict=True):
         expected = min(GEOMETRY.s0_mm + GEOMETRY.rate_mm_s * (t - t0) * 1e-9, GEOMETRY.s_end_mm)
         assert s == pytest.approx(expected, abs=1e-6)
 
@@ -281,8 +286,11 @@ def _ns(stamp) -> int:
 
 
 def test_parameter_updates_validated(tmp_path):
-    """Runtime parameter updates: read-only and out-of-range values are refused with a
-    reason; a valid frame_id change takes effect on the next message."""
+    """Runtime parameter updates are validated.
+
+    Read-only and out-of-range values are refused with a reason; a valid frame_id change
+    takes effect on the next message.
+    """
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
     with probe() as p, node_process(tmp_path, {'rate_hz': 50.0}) as node:

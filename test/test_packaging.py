@@ -14,9 +14,8 @@ import subprocess
 import sys
 
 import pytest
-from sensor_msgs.msg import JointState
-
 from ros_harness import node_process, probe, REPO
+from sensor_msgs.msg import JointState
 
 PACKAGE_FILES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'gear_kinematics',
                  'msg_configs')
