@@ -30,8 +30,9 @@ _SCHEMA: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     'actuator': (('s0_mm', 'rate_mm_s', 'stroke_time_s'), ()),
     'dyad': (('gamma_min_deg',), ()),
     'assembly': ((), ('B', 'H')),
+    'indication': ((), ('down_tolerance_mm', 'up_tolerance_mm')),
 }
-_OPTIONAL_SECTIONS = ('assembly',)
+_OPTIONAL_SECTIONS = ('assembly', 'indication')
 # Stations at which the loader checks that the dyad closes, besides the exact extremes.
 _CHECK_STATIONS = 2001
 
@@ -114,6 +115,8 @@ def geometry_from_mapping(data: Any) -> Geometry:
         if side not in BRANCH_SIGN:
             raise ConfigError(f'assembly.{joint}: expected left or right, got {side!r}')
         branches[f'branch_{joint}'] = side
+    tolerances = {key: _number(f'indication.{key}', value, positive=True)
+                  for key, value in sec['indication'].items()}
     for a, b in (('A', 'C'), ('A', 'G'), ('C', 'G')):
         if fixed[a] == fixed[b]:
             raise ConfigError(f'fixed_joints_mm: {a} and {b} coincide at {list(fixed[a])}')
@@ -123,7 +126,7 @@ def geometry_from_mapping(data: Any) -> Geometry:
         EF_mm=links['EF'], GH_mm=links['GH'], HI_mm=links['HI'], KL_mm=links['KL'],
         theta_deg=angles['theta'], phi_deg=angles['phi'], psi_deg=angles['psi'],
         s0_mm=s0, rate_mm_s=rate, stroke_time_s=stroke_time, gamma_min_deg=gamma_min,
-        **branches)
+        branch_B=branches['branch_B'], branch_H=branches['branch_H'], **tolerances)
     check_stroke(geometry)
     return geometry
 

@@ -54,6 +54,8 @@ class Geometry:
     gamma_min_deg: float = 35.0
     branch_B: str = 'right'
     branch_H: str = 'left'
+    down_tolerance_mm: float = 0.5   # gear/position DOWN within this of s0
+    up_tolerance_mm: float = 0.5     # gear/position UP within this of the stroke end
 
     @cached_property
     def block_offsets_mm(self) -> npt.NDArray[np.float64]:

@@ -76,11 +76,29 @@ def transmission_b_status(geometry: Geometry, mu_B_deg: float) -> Status:
                   ))
 
 
+DOWN, IN_TRANSIT, UP, FAULT = 'DOWN', 'IN_TRANSIT', 'UP', 'FAULT'
+GEAR_POSITION_KEY = 'gear_position'
+
+
+def gear_position(geometry: Geometry, s_mm: float) -> str:
+    """The gear position indication at a valid actuator length: DOWN, IN_TRANSIT or UP.
+
+    DOWN within ``down_tolerance_mm`` of s0 (wheel-down), UP within ``up_tolerance_mm`` of
+    the stroke end (wheel-up). FAULT, for invalid or stale input, is the caller's call.
+    """
+    if abs(s_mm - geometry.s0_mm) <= geometry.down_tolerance_mm:
+        return DOWN
+    if abs(s_mm - geometry.s_end_mm) <= geometry.up_tolerance_mm:
+        return UP
+    return IN_TRANSIT
+
+
 def input_status(geometry: Geometry, s_mm: float, rejected: str | None = None) -> Status:
     """The actuator input: OK within the stroke, WARN beyond it, ERROR when impossible."""
     lo, hi = sorted((geometry.s0_mm, geometry.s_end_mm))
+    position = FAULT if rejected is not None else gear_position(geometry, s_mm)
     values = (('s_m', _fmt(s_mm * M_PER_MM)), ('stroke_min_m', _fmt(lo * M_PER_MM)),
-              ('stroke_max_m', _fmt(hi * M_PER_MM)))
+              ('stroke_max_m', _fmt(hi * M_PER_MM)), (GEAR_POSITION_KEY, position))
     if rejected is not None:
         return Status(INPUT, ERROR, rejected, values)
     if lo <= s_mm <= hi:
@@ -95,4 +113,5 @@ def stale_input_status(geometry: Geometry, age_s: float | None, timeout_s: float
     message = ('no input received yet' if age_s is None or not math.isfinite(age_s)
                else f'no input for {age_s:.2f} s (timeout {timeout_s:g} s)')
     return Status(INPUT, STALE, message, (
-        ('stroke_min_m', _fmt(lo * M_PER_MM)), ('stroke_max_m', _fmt(hi * M_PER_MM))))
+        ('stroke_min_m', _fmt(lo * M_PER_MM)), ('stroke_max_m', _fmt(hi * M_PER_MM)),
+        (GEAR_POSITION_KEY, FAULT)))

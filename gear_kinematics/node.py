@@ -31,7 +31,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
-from std_msgs.msg import ColorRGBA, Float64
+from std_msgs.msg import ColorRGBA, Float64, String
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -51,6 +51,7 @@ TOPIC_JOINT_STATES = 'joint_states'
 TOPIC_JOINTS = 'mechanism/joints'
 TOPIC_MARKERS = 'mechanism/markers'
 TOPIC_DIAGNOSTICS = '/diagnostics'
+TOPIC_GEAR_POSITION = 'gear/position'
 
 OUTPUT_DEPTH = 1000          # one second of a 1 kHz burst
 MARKER_PERIOD_S = 0.1        # markers are decimated to 10 Hz
@@ -111,6 +112,12 @@ class GearKinematicsNode(Node):
         self._pub_joints = self.create_publisher(MultiDOFJointTrajectory, TOPIC_JOINTS, reliable)
         self._pub_markers = self.create_publisher(MarkerArray, TOPIC_MARKERS, 10)
         self._pub_diagnostics = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, 10)
+        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.qos_latched = latched
+        self._pub_gear_position = self.create_publisher(String, TOPIC_GEAR_POSITION, latched)
+        self._gear_position: str | None = None
 
         self._joint_states = JointState(name=list(JOINT_NAMES))
         self._joints = self._make_joints_message()
@@ -344,8 +351,16 @@ class GearKinematicsNode(Node):
 
     def _set_status(self, status: health.Status) -> None:
         self._statuses[status.name] = status
+        if status.name == health.INPUT:
+            self._set_gear_position(dict(status.values)[health.GEAR_POSITION_KEY])
         if self._published_levels.get(status.name) != status.level:
             self._publish_diagnostics()
+
+    def _set_gear_position(self, position: str) -> None:
+        """Publish gear/position on change (latched, so late joiners get the last one)."""
+        if position != self._gear_position:
+            self._gear_position = position
+            self._pub_gear_position.publish(String(data=position))
 
     def _publish_diagnostics(self) -> None:
         array = DiagnosticArray()

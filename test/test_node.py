@@ -314,3 +314,73 @@ def test_parameter_updates_validated(tmp_path):
         n = len(js)
         assert p.spin_until(lambda: len(js) > n + 3, 5.0)
         assert js[-1][1].header.frame_id == 'fuselage'
+
+
+def _drive_clock(p, clock_pub, sim_ns: int, seconds: float, step_ns: int = 10_000_000,
+                 real_step_s: float = 0.001) -> int:
+    from rosgraph_msgs.msg import Clock
+    end_ns = sim_ns + int(seconds * 1e9)
+    while sim_ns < end_ns:
+        sim_ns += step_ns
+        clock_pub.publish(Clock(clock=_time_msg(sim_ns)))
+        p.spin_for(real_step_s)
+    return sim_ns
+
+
+def test_gear_position_sequence_over_a_loop(tmp_path):
+    """gear/position runs DOWN -> IN_TRANSIT -> UP -> IN_TRANSIT -> DOWN over one loop.
+
+    Driven by /clock at 10x real time; the indication is latched (transient_local), so a
+    subscriber that joins late still gets the current value.
+    """
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import String
+    params = {'use_sim_time': True, 'hold_s': 0.5, 'loop': True, 'rate_hz': 100.0}
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    with probe() as p, node_process(tmp_path, params) as node:
+        clock_pub = p.node.create_publisher(Clock, '/clock', 10)
+        positions: list[str] = []
+        p.node.create_subscription(String, 'gear/position',
+                                   lambda m: positions.append(m.data), latched)
+        assert p.spin_until(lambda: clock_pub.get_subscription_count() > 0, 20.0)
+        sim_ns = 1_000_000_000
+        while not positions:
+            sim_ns = _drive_clock(p, clock_pub, sim_ns, 0.05, real_step_s=0.01)
+            assert sim_ns < 60_000_000_000, node.output()
+        sim_ns = _drive_clock(p, clock_pub, sim_ns, 2 * (0.5 + 8.0) + 0.2)
+        p.spin_for(0.3)
+        late: list[str] = []
+        p.node.create_subscription(String, 'gear/position', lambda m: late.append(m.data),
+                                   latched)
+        assert p.spin_until(lambda: late, 5.0)
+        assert node.alive()
+    assert positions[:5] == ['DOWN', 'IN_TRANSIT', 'UP', 'IN_TRANSIT', 'DOWN'], positions
+    assert late == [positions[-1]]
+
+
+def test_gear_position_fault_on_bad_and_stale_input(tmp_path):
+    """gear/position is FAULT with no input, on bad input and on stale input; it recovers."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    with probe() as p, node_process(tmp_path, {'mode': 'subscribe',
+                                               'input_timeout_s': 0.3}) as node:
+        pub = p.node.create_publisher(Float64, 'actuator/length', 100)
+        positions: list[str] = []
+        p.node.create_subscription(String, 'gear/position',
+                                   lambda m: positions.append(m.data), latched)
+        assert p.spin_until(lambda: positions == ['FAULT'], 20.0), node.output()
+        assert p.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
+        s0_m = GEOMETRY.s0_mm * 1e-3
+        pub.publish(Float64(data=s0_m))
+        assert p.spin_until(lambda: positions[-1:] == ['DOWN'], 5.0), positions
+        pub.publish(Float64(data=math.nan))
+        assert p.spin_until(lambda: positions[-1:] == ['FAULT'], 5.0), positions
+        pub.publish(Float64(data=0.5))
+        assert p.spin_until(lambda: positions[-1:] == ['IN_TRANSIT'], 5.0), positions
+        assert p.spin_until(lambda: positions[-1:] == ['FAULT'], 3.0), positions  # stale
+        assert node.alive()
+    assert positions == ['FAULT', 'DOWN', 'FAULT', 'IN_TRANSIT', 'FAULT']
