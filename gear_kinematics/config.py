@@ -30,7 +30,7 @@ _SCHEMA: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     'actuator': (('s0_mm', 'rate_mm_s', 'stroke_time_s'), ()),
     'dyad': (('gamma_min_deg',), ()),
     'assembly': ((), ('B', 'H')),
-    'indication': ((), ('down_tolerance_mm', 'up_tolerance_mm')),
+    'indication': ((), ('down_tolerance_mm', 'up_tolerance_mm', 'hysteresis_mm')),
 }
 _OPTIONAL_SECTIONS = ('assembly', 'indication')
 # Stations at which the loader checks that the dyad closes, besides the exact extremes.
@@ -115,8 +115,11 @@ def geometry_from_mapping(data: Any) -> Geometry:
         if side not in BRANCH_SIGN:
             raise ConfigError(f'assembly.{joint}: expected left or right, got {side!r}')
         branches[f'branch_{joint}'] = side
-    tolerances = {key: _number(f'indication.{key}', value, positive=True)
+    tolerances = {key: _number(f'indication.{key}', value, positive=key != 'hysteresis_mm')
                   for key, value in sec['indication'].items()}
+    if tolerances.get('hysteresis_mm', 0.0) < 0.0:
+        raise ConfigError('indication.hysteresis_mm: must be >= 0, got '
+                          f'{tolerances["hysteresis_mm"]!r}')
     for a, b in (('A', 'C'), ('A', 'G'), ('C', 'G')):
         if fixed[a] == fixed[b]:
             raise ConfigError(f'fixed_joints_mm: {a} and {b} coincide at {list(fixed[a])}')

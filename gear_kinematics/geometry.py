@@ -56,6 +56,7 @@ class Geometry:
     branch_H: str = 'left'
     down_tolerance_mm: float = 0.5   # gear/position DOWN within this of s0
     up_tolerance_mm: float = 0.5     # gear/position UP within this of the stroke end
+    hysteresis_mm: float = 0.1       # extra travel needed to leave DOWN or UP
 
     @cached_property
     def block_offsets_mm(self) -> npt.NDArray[np.float64]:

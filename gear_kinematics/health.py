@@ -80,23 +80,36 @@ DOWN, IN_TRANSIT, UP, FAULT = 'DOWN', 'IN_TRANSIT', 'UP', 'FAULT'
 GEAR_POSITION_KEY = 'gear_position'
 
 
-def gear_position(geometry: Geometry, s_mm: float) -> str:
+def gear_position(geometry: Geometry, s_mm: float, previous: str | None = None) -> str:
     """The gear position indication at a valid actuator length: DOWN, IN_TRANSIT or UP.
 
     DOWN within ``down_tolerance_mm`` of s0 (wheel-down), UP within ``up_tolerance_mm`` of
-    the stroke end (wheel-up). FAULT, for invalid or stale input, is the caller's call.
+    the stroke end (wheel-up). Leaving DOWN or UP takes ``hysteresis_mm`` more, so that a
+    noisy length at the threshold does not make the indication flicker. FAULT, for invalid
+    or stale input, is the caller's call.
     """
-    if abs(s_mm - geometry.s0_mm) <= geometry.down_tolerance_mm:
+    down_band = geometry.down_tolerance_mm
+    up_band = geometry.up_tolerance_mm
+    if previous == DOWN:
+        down_band += geometry.hysteresis_mm
+    elif previous == UP:
+        up_band += geometry.hysteresis_mm
+    if abs(s_mm - geometry.s0_mm) <= down_band:
         return DOWN
-    if abs(s_mm - geometry.s_end_mm) <= geometry.up_tolerance_mm:
+    if abs(s_mm - geometry.s_end_mm) <= up_band:
         return UP
     return IN_TRANSIT
 
 
-def input_status(geometry: Geometry, s_mm: float, rejected: str | None = None) -> Status:
-    """The actuator input: OK within the stroke, WARN beyond it, ERROR when impossible."""
+def input_status(geometry: Geometry, s_mm: float, rejected: str | None = None,
+                 previous_position: str | None = None) -> Status:
+    """The actuator input: OK within the stroke, WARN beyond it, ERROR when impossible.
+
+    Its values carry the gear position indication (:func:`gear_position`).
+    """
     lo, hi = sorted((geometry.s0_mm, geometry.s_end_mm))
-    position = FAULT if rejected is not None else gear_position(geometry, s_mm)
+    position = (FAULT if rejected is not None
+                else gear_position(geometry, s_mm, previous_position))
     values = (('s_m', _fmt(s_mm * M_PER_MM)), ('stroke_min_m', _fmt(lo * M_PER_MM)),
               ('stroke_max_m', _fmt(hi * M_PER_MM)), (GEAR_POSITION_KEY, position))
     if rejected is not None:

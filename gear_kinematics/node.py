@@ -272,7 +272,8 @@ class GearKinematicsNode(Node):
             self._publish_markers(stamp, state)
         self._last_s_mm = sample.s_mm
         geometry = self.geometry
-        self._set_status(health.input_status(geometry, sample.s_mm))
+        self._set_status(health.input_status(geometry, sample.s_mm,
+                                             previous_position=self._gear_position))
         self._set_status(health.dyad_status(geometry, float(solution.d2_mm),
                                             float(solution.mu_H_deg)))
         self._set_status(health.transmission_b_status(geometry, float(solution.mu_B_deg)))

@@ -10,5 +10,6 @@ dyad: {gamma_min_deg: 35.0}
 #   'right' / 'left' is the side of the directed line A->C (for B) or G->I (for H) the joint lies on.
 assembly: {B: right, H: left}
 # Gear position indication (optional; defaults shown): gear/position is DOWN within
-# down_tolerance_mm of s0 (wheel-down), UP within up_tolerance_mm of the stroke end (wheel-up).
-indication: {down_tolerance_mm: 0.5, up_tolerance_mm: 0.5}
+# down_tolerance_mm of s0 (wheel-down), UP within up_tolerance_mm of the stroke end (wheel-up);
+# leaving DOWN or UP takes hysteresis_mm more, so a noisy length does not flicker.
+indication: {down_tolerance_mm: 0.5, up_tolerance_mm: 0.5, hysteresis_mm: 0.1}
