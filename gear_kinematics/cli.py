@@ -14,6 +14,7 @@ import os
 from pathlib import Path
 import sys
 import tempfile
+from typing import NoReturn
 
 from gear_kinematics.config import load_geometry
 from gear_kinematics.dyad import analyse_dyad, DyadReport
@@ -120,12 +121,20 @@ def _cmd_dyad(args: argparse.Namespace) -> int:
     return 0
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line (`--help` still shows the usage)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f'{self.prog}: error: {message}\n')
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog=PROG, description='Closed-form kinematics of the landing-gear retraction linkage '
         '(Ciubotariu et al., Appl. Sci. 2026, 16, 8831).')
-    sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
+    sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND',
+                                parser_class=_OneLineParser)
     config_help = 'geometry YAML (default: the packaged Table 2 landing_gear.yaml)'
 
     sweep = sub.add_parser('sweep', help='CSV of the full state over the stroke (Section 3.1)',
@@ -151,6 +160,8 @@ def build_parser() -> argparse.ArgumentParser:
     from gear_kinematics.figures import add_plot_parser
     add_compare_parser(sub, config_help)
     add_plot_parser(sub, config_help)
+    from gear_kinematics.bagfile import add_recover_parser
+    add_recover_parser(sub)
     return parser
 
 

@@ -28,7 +28,7 @@ from __future__ import annotations
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 import math
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -51,6 +51,7 @@ _I_ROW = BLOCK_JOINTS.index('I')
 REASON_ABC = 'triangle ABC does not close (actuator length out of reach of BC)'
 REASON_DYAD = 'guiding dyad GH-HI cannot close on I (d2 out of [|g - h|, g + h])'
 REASON_INPUT = 'actuator length and its rates must be finite numbers'
+REASON_OVERFLOW = 'velocities or accelerations overflow (s_dot_mm_s or s_ddot_mm_s2 too large)'
 
 
 class JointArrays(Mapping[str, FloatArray]):
@@ -66,7 +67,8 @@ class JointArrays(Mapping[str, FloatArray]):
         self.data = data
 
     def __getitem__(self, name: str) -> FloatArray:
-        return self.data[_ROW[name]].T
+        view: FloatArray = self.data[_ROW[name]].T
+        return view
 
     def __iter__(self) -> Iterator[str]:
         return iter(MOBILE_JOINTS)
@@ -154,15 +156,27 @@ class _ScalarOps:
     @staticmethod
     def finish(rows: tuple[list[tuple[float, float]], ...], h: tuple[tuple[float, float], ...],
                angles: list[Any], rates: list[Any]) -> tuple[FloatArray, ...]:
-        vectors = np.array([r + [hv] for r, hv in zip(rows, h)])
+        vectors = np.array([r + [hv] for r, hv in zip(rows, h, strict=True)])
         return vectors[0], vectors[1], vectors[2], np.array(angles), np.array(rates)
 
 
 class _ArrayOps:
-    """Numpy operations over a leading stations axis."""
+    """Numpy operations over a leading stations axis, writing into preallocated outputs.
+
+    One instance covers one window of stations: ``vectors`` are the (9, 2, n) position,
+    velocity and acceleration views and ``angle``, ``rate`` the (9, n) views it fills.
+    """
 
     sqrt = staticmethod(np.sqrt)
     atan2 = staticmethod(np.arctan2)
+
+    __slots__ = ('vectors', 'angle', 'rate')
+
+    def __init__(self, vectors: tuple[FloatArray, FloatArray, FloatArray], angle: FloatArray,
+                 rate: FloatArray) -> None:
+        self.vectors = vectors
+        self.angle = angle
+        self.rate = rate
 
     @staticmethod
     def require(ok: Any, s: Any, reason: str) -> None:
@@ -170,48 +184,82 @@ class _ArrayOps:
             station = int(np.argmin(ok))
             raise AssemblyError(station, float(s[station]), reason)
 
-    @staticmethod
-    def block(k: SolverConstants, cb: FloatArray, sb: FloatArray, bd: FloatArray,
+    def block(self, k: SolverConstants, cb: FloatArray, sb: FloatArray, bd: FloatArray,
               bdd: FloatArray) -> tuple[FloatArray, ...]:
-        n = cb.shape[0]
-        off = np.asarray(k.offsets)
-        pos = np.empty((9, 2, n))
-        vel = np.empty((9, 2, n))
-        acc = np.empty((9, 2, n))
-        rx = np.multiply.outer(off[:, 0], cb)
-        rx -= np.multiply.outer(off[:, 1], sb)
-        ry = np.multiply.outer(off[:, 0], sb)
-        ry += np.multiply.outer(off[:, 1], cb)
-        np.add(rx, k.cx, out=pos[:8, 0])
-        np.add(ry, k.cy, out=pos[:8, 1])
-        np.multiply(ry, -bd, out=vel[:8, 0])
-        np.multiply(rx, bd, out=vel[:8, 1])
+        # The operations of the scalar path, in its order (so the bits agree), but every
+        # (8, n) product lands in an output row: rows not yet final serve as scratch, so no
+        # (8, n) temporary is allocated.
+        pos, vel, acc = self.vectors
+        ox = np.array([o[0] for o in k.offsets])[:, None]
+        oy = np.array([o[1] for o in k.offsets])[:, None]
+        rx, ry = pos[:8, 0], pos[:8, 1]              # r = P - C until C is added last
+        vx, vy, ax, ay = vel[:8, 0], vel[:8, 1], acc[:8, 0], acc[:8, 1]
+        np.multiply(ox, cb, out=rx)
+        rx -= np.multiply(oy, sb, out=ax)
+        np.multiply(ox, sb, out=ry)
+        ry += np.multiply(oy, cb, out=ax)
         bd2 = bd * bd
-        np.multiply(ry, -bdd, out=acc[:8, 0])
-        acc[:8, 0] -= rx * bd2
-        np.multiply(rx, bdd, out=acc[:8, 1])
-        acc[:8, 1] -= ry * bd2
+        np.multiply(rx, bd2, out=ay)
+        np.multiply(ry, -bdd, out=ax)
+        ax -= ay
+        np.multiply(ry, bd2, out=vx)
+        np.multiply(rx, bdd, out=ay)
+        ay -= vx
+        np.multiply(ry, -bd, out=vx)
+        np.multiply(rx, bd, out=vy)
+        rx += k.cx
+        ry += k.cy
         return pos, vel, acc
 
-    @staticmethod
-    def finish(rows: tuple[FloatArray, ...], h: tuple[tuple[FloatArray, FloatArray], ...],
+    def finish(self, rows: tuple[FloatArray, ...], h: tuple[tuple[FloatArray, FloatArray], ...],
                angles: list[Any], rates: list[Any]) -> tuple[FloatArray, ...]:
-        for full, (hx, hy) in zip(rows, h):
+        for full, (hx, hy) in zip(rows, h, strict=True):
             full[8, 0] = hx
             full[8, 1] = hy
-        n = rows[0].shape[2]
-        return (rows[0], rows[1], rows[2],
-                np.stack([np.broadcast_to(a, (n,)) for a in angles]),
-                np.stack([np.broadcast_to(r, (n,)) for r in rates]))
+        for i, (a, r) in enumerate(zip(angles, rates, strict=True)):
+            self.angle[i] = a
+            self.rate[i] = r
+        return rows[0], rows[1], rows[2], self.angle, self.rate
+
+
+#: Stations per pass of the vectorised kernel: small enough that its temporaries stay in
+#: cache, large enough that the per-call overhead of numpy stays small.
+_CHUNK = 8192
+
+
+def _solve_arrays(k: SolverConstants, s: FloatArray, sd: FloatArray, sdd: FloatArray
+                  ) -> tuple[FloatArray, ...]:
+    """Run the kernel over ``s`` in windows of :data:`_CHUNK` stations into full outputs."""
+    n = s.shape[0]
+    vectors = (np.empty((9, 2, n)), np.empty((9, 2, n)), np.empty((9, 2, n)))
+    angle = np.empty((9, n))
+    rate = np.empty((9, n))
+    scalars = np.empty((4, n))                      # d2, d2_rate, mu_h, mu_b
+    try:
+        for i in range(0, n, _CHUNK):
+            w = slice(i, i + _CHUNK)
+            ops = _ArrayOps((vectors[0][..., w], vectors[1][..., w], vectors[2][..., w]),
+                            angle[:, w], rate[:, w])
+            out = _kernel(k, s[w], sd[w], sdd[w], ops)
+            scalars[:, w] = out[5:]
+    except AssemblyError:
+        if n <= _CHUNK:
+            raise
+        # Report what one pass over all stations reports: the first station that fails the
+        # first check (triangle ABC before the dyad), not the first failing window.
+        _kernel(k, s, sd, sdd, _ArrayOps(vectors, angle, rate))
+        raise
+    return (*vectors, angle, rate, scalars[0], scalars[1], scalars[2], scalars[3])
 
 
 def _kernel(k: SolverConstants, s: Any, sd: Any, sdd: Any, ops: Any) -> tuple[Any, ...]:
     """Evaluate the state for floats or arrays; see the module docstring for the equations."""
     sqrt = ops.sqrt
     # Triangle ABC (Eqs. 1-2): B on the circle (C, b) at distance s from A.
-    along = (s * s - k.b2 + k.d0 * k.d0) / (2.0 * k.d0)
-    off2 = s * s - along * along
-    ops.require(off2 > 0.0, s, REASON_ABC)
+    s2 = s * s
+    along = (s2 - k.b2 + k.d0 * k.d0) / (2.0 * k.d0)
+    off2 = s2 - along * along
+    ops.require((off2 > 0.0) & (s > 0.0), s, REASON_ABC)  # a length is positive
     off = k.sign_b * sqrt(off2)
     bx = k.ax + along * k.ux - off * k.uy
     by = k.ay + along * k.uy + off * k.ux
@@ -252,10 +300,11 @@ def _kernel(k: SolverConstants, s: Any, sd: Any, sdd: Any, ops: Any) -> tuple[An
     hvy = ed * px
     rvx = hvx - ivx
     rvy = hvy - ivy
-    edd = (qx * iax + qy * iay + ed * ed * (qx * px + qy * py)
+    ed2 = ed * ed
+    edd = (qx * iax + qy * iay + ed2 * (qx * px + qy * py)
            - (rvx * rvx + rvy * rvy)) / cr_h
-    hax = -edd * py - ed * ed * px
-    hay = edd * px - ed * ed * py
+    hax = -edd * py - ed2 * px
+    hay = edd * px - ed2 * py
 
     # Orientation angles (Eqs. 3-4, 11-12, 19-21, 28-29) and their rates, in degrees.
     beta = ops.atan2(wy, wx) * _DEG
@@ -271,12 +320,12 @@ def _kernel(k: SolverConstants, s: Any, sd: Any, sdd: Any, ops: Any) -> tuple[An
               gamma,                                # gamma: E->J
               tau,                                  # tau: E->F
               tau + 90.0]                           # sigma: F->K
-    h_len2 = k.h2
-    rates = [bd * m_dot_w / (s * s) * _DEG,         # alpha_dot: d/dt atan2 of A - B
-             bd * _DEG, bd * _DEG, bd * _DEG,       # beta, delta, epsilon turn with the block
+    bd_deg = bd * _DEG                              # the block's rate, in deg/s
+    rates = [bd * m_dot_w / s2 * _DEG,              # alpha_dot: d/dt atan2 of A - B
+             bd_deg, bd_deg, bd_deg,                # beta, delta, epsilon turn with the block
              ed * _DEG,                             # nu turns with G->H
-             (qx * rvy - qy * rvx) / h_len2 * _DEG,  # lambda_dot
-             bd * _DEG, bd * _DEG, bd * _DEG]       # gamma, tau, sigma
+             (qx * rvy - qy * rvx) / k.h2 * _DEG,   # lambda_dot
+             bd_deg, bd_deg, bd_deg]                # gamma, tau, sigma
     position, velocity, acceleration, angle, rate = ops.finish(
         rows, ((hx, hy), (hvx, hvy), (hax, hay)), angles, rates)
     d2_rate = (gix * ivx + giy * ivy) / d2
@@ -286,7 +335,7 @@ def _kernel(k: SolverConstants, s: Any, sd: Any, sdd: Any, ops: Any) -> tuple[An
 
 
 def _check_finite(values: tuple[Any, ...], names: tuple[str, ...]) -> None:
-    for value, name in zip(values, names):
+    for value, name in zip(values, names, strict=True):
         finite = np.isfinite(value)
         if not np.all(finite):
             station = int(np.argmin(finite)) if np.ndim(finite) else 0
@@ -326,10 +375,10 @@ def solve(geometry: Geometry, s_mm: npt.ArrayLike, s_dot_mm_s: npt.ArrayLike = 0
         if not (math.isfinite(s_mm) and math.isfinite(s_dot_mm_s)
                 and math.isfinite(s_ddot_mm_s2)):
             _check_finite((s_mm, s_dot_mm_s, s_ddot_mm_s2), _RATE_NAMES)
-        ops: Any = _ScalarOps
         s: Any = s_mm
         sd: Any = s_dot_mm_s
         sdd: Any = s_ddot_mm_s2
+        state = _kernel(k, s, sd, sdd, _ScalarOps)
     else:
         s_arr = np.asarray(s_mm, dtype=float)
         if s_arr.ndim == 0:
@@ -340,8 +389,11 @@ def solve(geometry: Geometry, s_mm: npt.ArrayLike, s_dot_mm_s: npt.ArrayLike = 0
         sd_arr = np.broadcast_to(np.asarray(s_dot_mm_s, dtype=float), s_arr.shape)
         sdd_arr = np.broadcast_to(np.asarray(s_ddot_mm_s2, dtype=float), s_arr.shape)
         _check_finite((s_arr, sd_arr, sdd_arr), _RATE_NAMES)
-        ops, s, sd, sdd = _ArrayOps, s_arr, sd_arr, sdd_arr
-    pos, vel, acc, angle, rate, d2, d2_rate, mu_h, mu_b = _kernel(k, s, sd, sdd, ops)
+        s, sd, sdd = s_arr, sd_arr, sdd_arr
+        with np.errstate(over='ignore', invalid='ignore', divide='ignore'):  # checked below
+            state = _solve_arrays(k, s, sd, sdd)
+    pos, vel, acc, angle, rate, d2, d2_rate, mu_h, mu_b = state
+    _check_overflow(s, (acc, vel, rate, d2_rate))
     return Solution(
         s_mm=s, s_dot_mm_s=sd, s_ddot_mm_s2=sdd,
         position=JointArrays(pos), velocity=JointArrays(vel), acceleration=JointArrays(acc),
@@ -352,13 +404,27 @@ def solve(geometry: Geometry, s_mm: npt.ArrayLike, s_dot_mm_s: npt.ArrayLike = 0
 _RATE_NAMES = ('s_mm', 's_dot_mm_s', 's_ddot_mm_s2')
 
 
+def _check_overflow(s: Any, values: tuple[Any, ...]) -> None:
+    """Raise at the first station whose rates overflowed: finite inputs, no silent inf/NaN."""
+    for value in values:
+        if isinstance(value, float):             # the scalar path's d2 rate
+            if not math.isfinite(value):
+                raise AssemblyError(0, float(s), REASON_OVERFLOW)
+            continue
+        finite = np.isfinite(value)
+        if not finite.all():
+            ok = finite.reshape(-1, *np.shape(s)).all(axis=0)
+            station = int(np.argmin(ok)) if np.ndim(ok) else 0
+            raise AssemblyError(station, float(np.ravel(s)[station]), REASON_OVERFLOW)
+
+
 def assembles(geometry: Geometry, s_mm: npt.ArrayLike) -> npt.NDArray[np.bool_]:
     """Mask of the stations at which the linkage assembles (both loops close), shape (N,)."""
     k = geometry.solver_constants
     s = np.asarray(s_mm, dtype=float)
-    with np.errstate(invalid='ignore', divide='ignore'):
+    with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
         along = (s * s - k.b2 + k.d0 * k.d0) / (2.0 * k.d0)
-        ok_b = s * s - along * along > 0.0
+        ok_b = (s * s - along * along > 0.0) & (s > 0.0)
         d2 = d2_mm(geometry, np.where(ok_b, s, k.d0))
         g, h = math.sqrt(k.g2), math.sqrt(k.h2)
         ok_h = (d2 < g + h) & (d2 > abs(g - h))
@@ -373,7 +439,8 @@ def beta_rad(geometry: Geometry, s_mm: npt.ArrayLike) -> FloatArray:
     off = k.sign_b * np.sqrt(s * s - along * along)
     bx = k.ax + along * k.ux - off * k.uy
     by = k.ay + along * k.uy + off * k.ux
-    return np.arctan2(by - k.cy, bx - k.cx)
+    beta: FloatArray = np.arctan2(by - k.cy, bx - k.cx)
+    return beta
 
 
 def d2_mm(geometry: Geometry, s_mm: npt.ArrayLike) -> FloatArray:
