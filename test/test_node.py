@@ -44,10 +44,10 @@ def _interior(at: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
 def test_generate_mode_rate_and_values(tmp_path):
     """Generate mode: joint_states at rate_hz +-10 %, each matching the model at its s.
 
-    Values are checked two ways at the published actuator length: against the library
-    (gk.solve, converted to SI), and against an independent geometric check built from the
-    published Cartesian positions alone (distances of Table 2, atan2 directions, interior
-    angles), which does not use the closed form.
+    Values are checked at the published actuator length against the library (gk.solve,
+    converted to SI), against the tests' independent Newton solver of the loop-closure
+    constraints (test_independent_solver.py, no closed form), and by a geometric check of the
+    published Cartesian positions alone (Table 2 distances, atan2 directions, interior angles).
     """
     rate_hz = 50.0
     with probe() as p, node_process(tmp_path, {'rate_hz': rate_hz, 'hold_s': 0.2}) as node:
@@ -100,6 +100,21 @@ def test_generate_mode_rate_and_values(tmp_path):
         assert msg.position[6] == pytest.approx(_interior(pos['H'], g_m, pos['I']), abs=1e-9)
         checked += 1
     assert checked >= 0.9 * rate_hz * 3.0
+
+    # The independent numeric check: Newton on the constraints at every published s.
+    from test_independent_solver import _unpack, branch, newton
+    s_path, x_path = branch('table2')
+    pairs = [(m, by_stamp[(m.header.stamp.sec, m.header.stamp.nanosec)]) for _, m in js[start:]
+             if (m.header.stamp.sec, m.header.stamp.nanosec) in by_stamp]
+    s_mm = np.array([m.position[0] * 1e3 for m, _ in pairs])
+    guess = np.array([np.interp(s_mm, s_path, row) for row in x_path])
+    reference = _unpack(newton(g, s_mm, guess))
+    for name in gk.MOBILE_JOINTS:
+        published = np.array([[t.translation.x, t.translation.y]
+                              for _, cart in pairs
+                              for n, t in zip(cart.joint_names, cart.points[0].transforms,
+                                              strict=True) if n == name])
+        assert np.max(np.abs(published * 1e3 - reference[name])) < 1e-6  # mm
 
 
 def _collect_valid(js, s_m):
