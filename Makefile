@@ -15,9 +15,11 @@ $(STAMP): requirements.txt setup.py package.xml
 		--no-deps --no-build-isolation --use-pep517 -e .
 	touch $(STAMP)
 
-# The main job: the node on the embedded Table 2 geometry, generate mode, until Ctrl-C.
+# The main job: the node on the embedded Table 2 geometry, generate mode, recording into
+# recordings/<timestamp>/, until Ctrl-C.
 run: setup
-	$(PY) -m gear_kinematics.node
+	$(PY) -m gear_kinematics.node --ros-args \
+		-p record_path:=recordings/$$(date +%Y%m%d-%H%M%S)
 
 lint: setup
 	$(VENV)/bin/ruff check gear_kinematics test bench setup.py

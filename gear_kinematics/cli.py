@@ -160,6 +160,8 @@ def build_parser() -> argparse.ArgumentParser:
     from gear_kinematics.figures import add_plot_parser
     add_compare_parser(sub, config_help)
     add_plot_parser(sub, config_help)
+    from gear_kinematics.analyze import add_analyze_parser
+    add_analyze_parser(sub, config_help)
     from gear_kinematics.bagfile import add_recover_parser
     add_recover_parser(sub)
     return parser

@@ -9,6 +9,10 @@ class ConfigError(GearKinematicsError):
     """A geometry file or value that cannot describe this mechanism."""
 
 
+class RecorderError(GearKinematicsError):
+    """A recording that cannot be set up, or a directory that is not a readable bag."""
+
+
 class AssemblyError(GearKinematicsError, ValueError):
     """An actuator length at which the linkage cannot assemble.
 

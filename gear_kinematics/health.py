@@ -18,6 +18,7 @@ LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', STALE: 'STALE'}
 DYAD = 'Guiding dyad'
 INPUT = 'Actuator input'
 TRANSMISSION_B = 'Transmission angle at B'
+RECORDER = 'Recorder'
 
 
 class Status(NamedTuple):

@@ -65,6 +65,11 @@ LINKS = (('A', 'B'), ('B', 'C'), ('C', 'I'), ('C', 'D'), ('J', 'E'), ('E', 'F'),
 FIXED = ('A', 'C', 'G')
 
 
+def _type_name(msg_type: Any) -> str:
+    """'pkg/msg/Type' of an rclpy message class."""
+    return f'{msg_type.__module__.split(".")[0]}/msg/{msg_type.__name__}'
+
+
 def _descriptor(description: str, *, read_only: bool = False,
                 float_range: tuple[float, float] | None = None,
                 int_range: tuple[int, int] | None = None) -> ParameterDescriptor:
@@ -124,6 +129,8 @@ class GearKinematicsNode(Node):
         self._markers = self._make_markers()
         self._last_marker_ns: int | None = None
 
+        self._recorder: Any = None
+        self._recorder_error_logged = False
         self._statuses: dict[str, health.Status] = {}
         self._published_levels: dict[str, int] = {}
         self._last_input_ns: int | None = None
@@ -141,11 +148,14 @@ class GearKinematicsNode(Node):
                 reliability=(ReliabilityPolicy.BEST_EFFORT if best_effort
                              else ReliabilityPolicy.RELIABLE))
             self.qos_input = input_qos
-            self.create_subscription(Float64, TOPIC_INPUT, self._on_input, input_qos)
+            subscription = self.create_subscription(Float64, TOPIC_INPUT, self._on_input,
+                                                    input_qos)
+            self._input_topic = subscription.topic_name
             self._set_status(health.stale_input_status(self.geometry, None,
                                                        self.input_timeout_s))
             self.create_timer(STALE_CHECK_PERIOD_S, self._on_stale_check)
-        self.create_timer(DIAGNOSTIC_PERIOD_S, self._publish_diagnostics)
+        self._open_recorder(self.get_parameter('record_path').value)
+        self.create_timer(DIAGNOSTIC_PERIOD_S, self._on_diagnostic_tick)
         self.get_logger().info(
             f'{self.mode} mode, geometry {self.get_parameter("config").value}, '
             f'stroke {self.geometry.s0_mm:.3f} -> {self.geometry.s_end_mm:.3f} mm, '
@@ -217,10 +227,13 @@ class GearKinematicsNode(Node):
         self._input.data = sample.s_mm * M_PER_MM
         self._pub_input.publish(self._input)
         self._update(stamp, now_ns, sample)
+        self._record(self._pub_input, self._input, now_ns)
 
     def _on_input(self, msg: Float64) -> None:
         now = self.get_clock().now()
         now_ns = now.nanoseconds
+        if self._recorder is not None:
+            self._recorder.write(self._input_topic, msg, now_ns)  # bad input is data too
         s_m = msg.data
         if not math.isfinite(s_m) or s_m <= 0.0:
             self._reject(f'actuator length {s_m!r} m is not a positive finite number')
@@ -267,9 +280,12 @@ class GearKinematicsNode(Node):
         js.velocity = state.joint_velocity
         self._pub_joint_states.publish(js)
         self._publish_joints(stamp, state)
+        self._record(self._pub_joint_states, js, now_ns)
+        self._record(self._pub_joints, self._joints, now_ns)
         if self._last_marker_ns is None or now_ns - self._last_marker_ns >= MARKER_PERIOD_S * 1e9:
             self._last_marker_ns = now_ns
             self._publish_markers(stamp, state)
+            self._record(self._pub_markers, self._markers, now_ns)
         self._last_s_mm = sample.s_mm
         geometry = self.geometry
         self._set_status(health.input_status(geometry, sample.s_mm,
@@ -361,7 +377,9 @@ class GearKinematicsNode(Node):
         """Publish gear/position on change (latched, so late joiners get the last one)."""
         if position != self._gear_position:
             self._gear_position = position
-            self._pub_gear_position.publish(String(data=position))
+            msg = String(data=position)
+            self._pub_gear_position.publish(msg)
+            self._record(self._pub_gear_position, msg, self.get_clock().now().nanoseconds)
 
     def _publish_diagnostics(self) -> None:
         array = DiagnosticArray()
@@ -375,9 +393,62 @@ class GearKinematicsNode(Node):
             self._published_levels[status.name] = status.level
         if array.status:
             self._pub_diagnostics.publish(array)
+            self._record(self._pub_diagnostics, array, self.get_clock().now().nanoseconds)
+
+    # Recording --------------------------------------------------------------------------
+
+    def _open_recorder(self, record_path: str) -> None:
+        """Record every output and the input to a rosbag2 directory (MCAP), if asked to."""
+        if not record_path:
+            return
+        from gear_kinematics.recorder import Recorder, TopicSpec
+        publishers = [self._pub_joint_states, self._pub_joints, self._pub_markers,
+                      self._pub_diagnostics, self._pub_gear_position]
+        specs = [TopicSpec(pub.topic_name, _type_name(pub.msg_type),
+                           self.qos_latched if pub is self._pub_gear_position else (
+                               self.qos_output if pub in publishers[:2] else None))
+                 for pub in publishers]
+        if self.mode == 'generate':
+            specs.append(TopicSpec(self._pub_input.topic_name, 'std_msgs/msg/Float64',
+                                   self.qos_output))
+        else:
+            specs.append(TopicSpec(self._input_topic, 'std_msgs/msg/Float64', self.qos_input))
+        self._recorder = Recorder(record_path, topics=specs)
+        self._check_recorder()
+        if self._recorder.error is None:
+            self.get_logger().info(f'recording to {self._recorder.file_path}')
+
+    def _record(self, publisher: Any, msg: Any, now_ns: int) -> None:
+        if self._recorder is not None:
+            self._recorder.write(publisher.topic_name, msg, now_ns)
+
+    def _check_recorder(self) -> None:
+        """Raise the recorder's status; log its first error once. Publishing goes on."""
+        recorder = self._recorder
+        if recorder is None:
+            return
+        stats = recorder.stats
+        values = (('path', str(recorder.directory)),
+                  ('messages_written', str(sum(stats.written.values()))),
+                  ('messages_dropped', str(stats.dropped)))
+        error = recorder.error
+        if error is None:
+            self._set_status(health.Status(health.RECORDER, health.OK,
+                                           f'recording to {recorder.directory}', values))
+            return
+        if not self._recorder_error_logged:
+            self._recorder_error_logged = True
+            self.get_logger().error(f'recording failed, publishing goes on: {error}')
+        self._set_status(health.Status(health.RECORDER, health.ERROR, error, values))
+
+    def _on_diagnostic_tick(self) -> None:
+        self._check_recorder()
+        self._publish_diagnostics()
 
     def close(self) -> None:
-        """Release what the node holds beyond its ROS entities (the recorder, later)."""
+        """Finish the recording, if any: summary, indexes and metadata.yaml."""
+        if self._recorder is not None:
+            self._recorder.close()
 
 
 def main(args: list[str] | None = None) -> int:

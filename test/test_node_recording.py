@@ -1,0 +1,174 @@
+"""The node's own recording (issue: MCAP recording), read back by independent readers.
+
+The node runs in a child process over real Fast DDS; the bag it writes is read with
+rosbags (strict CDR sizes) and with the mcap reader + mcap-ros2-support.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import math
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import warnings
+
+from diagnostic_msgs.msg import DiagnosticArray
+from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
+from mcap_ros2.decoder import DecoderFactory
+import pytest
+from ros_harness import node_process, probe, statuses
+from rosbags.highlevel import AnyReader
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+import yaml
+
+RECORDED_TOPICS = {'/joint_states', '/mechanism/joints', '/mechanism/markers', '/diagnostics',
+                   '/gear/position', '/actuator/length'}
+
+
+def _read_rosbags(bag: Path) -> dict[str, list]:
+    out: dict[str, list] = collections.defaultdict(list)
+    with AnyReader([bag]) as reader:
+        for connection, t_ns, raw in reader.messages():
+            out[connection.topic].append((t_ns, reader.deserialize(raw, connection.msgtype)))
+    return out
+
+
+def _read_mcap(path: Path) -> dict[str, list]:
+    out: dict[str, list] = collections.defaultdict(list)
+    with path.open('rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == 'ros2'
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            assert schema.encoding == 'ros2msg' and channel.message_encoding == 'cdr'
+            assert 'offered_qos_profiles' in channel.metadata
+            out[channel.topic].append((message.log_time, decoded))
+    return out
+
+
+def test_generate_recording_round_trip(tmp_path, caplog):
+    """SIGINT finishes a bag both readers accept, with no warning, matching what was sent."""
+    bag = tmp_path / 'bag'
+    with probe() as p, node_process(tmp_path, {'record_path': str(bag), 'hold_s': 0.2,
+                                               'rate_hz': 100.0}) as node:
+        js = p.subscribe(JointState, 'joint_states')
+        assert p.spin_until(lambda: len(js) > 150, 20.0), node.output()
+        code, _ = node.stop(signal.SIGINT)
+    assert code == 0
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['storage_identifier'] == 'mcap'
+    counts = {t['topic_metadata']['name']: t['message_count']
+              for t in meta['topics_with_message_count']}
+    assert set(counts) == RECORDED_TOPICS
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        caplog.set_level(logging.WARNING)
+        by_rosbags = _read_rosbags(bag)
+        by_mcap = _read_mcap(bag / meta['relative_file_paths'][0])
+    assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
+    for topic in RECORDED_TOPICS:
+        assert len(by_rosbags[topic]) == len(by_mcap[topic]) == counts[topic] > 0, topic
+    assert meta['message_count'] == sum(counts.values())
+    # Field by field: every joint_states the probe received is in the bag, identical.
+    recorded = {(m.header.stamp.sec, m.header.stamp.nanosec): m
+                for _, m in by_rosbags['/joint_states']}
+    decoded = {(m.header.stamp.sec, m.header.stamp.nanosec): m
+               for _, m in by_mcap['/joint_states']}
+    for _, live in js:
+        key = (live.header.stamp.sec, live.header.stamp.nanosec)
+        for copy in (recorded[key], decoded[key]):
+            assert list(copy.name) == list(live.name)
+            assert list(copy.position) == list(live.position)
+            assert list(copy.velocity) == list(live.velocity)
+            assert copy.header.frame_id == live.header.frame_id
+    # The recorded input is the law the outputs were solved at.
+    lengths = [m.data for _, m in by_rosbags['/actuator/length']]
+    assert [m.position[0] for _, m in by_rosbags['/joint_states']][:len(lengths)] == \
+        pytest.approx(lengths[:len(by_rosbags['/joint_states'])], abs=1e-15)
+    positions = [m.data for _, m in by_rosbags['/gear/position']]
+    assert positions[0] == 'DOWN'
+
+
+def test_subscribe_recording_keeps_bad_input(tmp_path):
+    """The input stream is recorded as received, bad samples included; outputs only valid."""
+    bag = tmp_path / 'bag'
+    sent = [0.50, math.nan, 0.51, -1.0, 0.52]
+    with probe() as p, node_process(tmp_path, {'mode': 'subscribe',
+                                               'record_path': str(bag)}) as node:
+        pub = p.node.create_publisher(Float64, 'actuator/length', 100)
+        js = p.subscribe(JointState, 'joint_states')
+        assert p.spin_until(lambda: pub.get_subscription_count() > 0, 20.0), node.output()
+        for value in sent:
+            pub.publish(Float64(data=value))
+            p.spin_for(0.05)
+        assert p.spin_until(lambda: len(js) == 3, 5.0)
+        code, _ = node.stop(signal.SIGINT)
+    assert code == 0
+    recorded = _read_rosbags(bag)
+    inputs = [m.data for _, m in recorded['/actuator/length']]
+    assert len(inputs) == len(sent)
+    assert [v for v in inputs if not math.isnan(v)] == [v for v in sent if not math.isnan(v)]
+    assert [m.position[0] for _, m in recorded['/joint_states']] == pytest.approx(
+        [0.50, 0.51, 0.52], abs=1e-15)
+
+
+def test_sigkill_then_recover(tmp_path):
+    """After SIGKILL all but the last second are readable; `recover` indexes the file."""
+    bag = tmp_path / 'bag'
+    with probe() as p, node_process(tmp_path, {'record_path': str(bag), 'hold_s': 0.1,
+                                               'rate_hz': 200.0}) as node:
+        js = p.subscribe(JointState, 'joint_states')
+        assert p.spin_until(lambda: len(js) > 20, 20.0), node.output()
+        p.spin_for(2.5)
+        last_live = js[-1][1].header.stamp
+        node.process.send_signal(signal.SIGKILL)
+        node.process.wait(timeout=10)
+    assert not (bag / 'metadata.yaml').exists()
+    mcap_path = next(bag.glob('*.mcap'))
+    streamed = []
+    with mcap_path.open('rb') as stream:
+        try:
+            for record in StreamReader(stream, skip_magic=False).records:
+                if type(record).__name__ == 'Message':
+                    streamed.append(record.log_time)
+        except Exception:  # noqa: BLE001 - the torn tail of a killed writer ends the stream
+            pass
+    last_live_ns = last_live.sec * 1_000_000_000 + last_live.nanosec
+    assert streamed and last_live_ns - max(streamed) <= 1_000_000_000
+    result = subprocess.run([sys.executable, '-m', 'gear_kinematics.cli', 'recover', str(bag)],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['message_count'] == len(streamed)
+    with mcap_path.open('rb') as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None and summary.chunk_indexes
+    assert summary.statistics.message_count == len(streamed)
+    assert sum(len(v) for v in _read_rosbags(bag).values()) == len(streamed)
+
+
+def test_unwritable_record_path_keeps_publishing(tmp_path):
+    """An unwritable record path: one clear error line, an ERROR diagnostic, publishing on."""
+    blocker = tmp_path / 'a_file'
+    blocker.write_text('not a directory')
+    with probe() as p, node_process(tmp_path, {'record_path': str(blocker / 'bag'),
+                                               'rate_hz': 50.0}) as node:
+        js = p.subscribe(JointState, 'joint_states')
+        diags = p.subscribe(DiagnosticArray, '/diagnostics', depth=100)
+        name = 'gear_kinematics: Recorder'
+        assert p.spin_until(lambda: any(statuses(a).get(name, (None,))[0] == 2
+                                        for _, a in diags), 20.0), node.output()
+        n = len(js)
+        p.spin_for(0.5)
+        assert len(js) > n + 10
+        assert node.alive()
+        code, _ = node.stop()
+        out = node.output()
+    assert code == 0
+    errors = [line for line in out.splitlines() if '[ERROR]' in line]
+    assert len(errors) == 1 and 'a_file' in errors[0], out
+    assert 'Traceback' not in out
