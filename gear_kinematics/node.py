@@ -58,6 +58,7 @@ MARKER_PERIOD_S = 0.1        # markers are decimated to 10 Hz
 DIAGNOSTIC_PERIOD_S = 1.0
 STALE_CHECK_PERIOD_S = 0.05
 SPIN_PERIOD_S = 0.1          # longest wait before a signal is noticed
+RECORDING_SWITCH_INTERVAL_S = 0.0005
 
 # The skeleton drawn in mechanism/markers: the actuator, the rigid block, the guiding dyad.
 LINKS = (('A', 'B'), ('B', 'C'), ('C', 'I'), ('C', 'D'), ('J', 'E'), ('E', 'F'), ('K', 'L'),
@@ -414,6 +415,9 @@ class GearKinematicsNode(Node):
         else:
             specs.append(TopicSpec(self._input_topic, 'std_msgs/msg/Float64', self.qos_input))
         self._recorder = Recorder(record_path, topics=specs)
+        # The writer thread runs Python between its I/O; a short GIL switch interval keeps
+        # the publishing thread from waiting the default 5 ms behind it.
+        sys.setswitchinterval(RECORDING_SWITCH_INTERVAL_S)
         self._check_recorder()
         if self._recorder.error is None:
             self.get_logger().info(f'recording to {self._recorder.file_path}')
