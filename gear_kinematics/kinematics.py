@@ -411,6 +411,10 @@ def _check_overflow(s: Any, values: tuple[Any, ...]) -> None:
             if not math.isfinite(value):
                 raise AssemblyError(0, float(s), REASON_OVERFLOW)
             continue
+        # One pass, no temporary: a NaN or inf anywhere makes the sum non-finite (a sum that
+        # overflows from finite values only costs the exact check below).
+        if math.isfinite(float(np.sum(value))):
+            continue
         finite = np.isfinite(value)
         if not finite.all():
             ok = finite.reshape(-1, *np.shape(s)).all(axis=0)
