@@ -164,6 +164,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_analyze_parser(sub, config_help)
     from gear_kinematics.bagfile import add_recover_parser
     add_recover_parser(sub)
+    from gear_kinematics.rig import add_rig_parser
+    add_rig_parser(sub, config_help)
     return parser
 
 
