@@ -402,6 +402,7 @@ def solve(geometry: Geometry, s_mm: npt.ArrayLike, s_dot_mm_s: npt.ArrayLike = 0
 
 
 _RATE_NAMES = ('s_mm', 's_dot_mm_s', 's_ddot_mm_s2')
+_SUM_CHECK_SIZE = 4096  # above this, _check_overflow sums first (cheaper than isfinite)
 
 
 def _check_overflow(s: Any, values: tuple[Any, ...]) -> None:
@@ -411,10 +412,13 @@ def _check_overflow(s: Any, values: tuple[Any, ...]) -> None:
             if not math.isfinite(value):
                 raise AssemblyError(0, float(s), REASON_OVERFLOW)
             continue
-        # One pass, no temporary: a NaN or inf anywhere makes the sum non-finite (a sum that
-        # overflows from finite values only costs the exact check below).
-        if math.isfinite(float(np.sum(value))):
-            continue
+        if value.size > _SUM_CHECK_SIZE:
+            # One pass, no temporary: a NaN or inf anywhere makes the sum non-finite (a sum
+            # that overflows from finite values only costs the exact check below).
+            with np.errstate(over='ignore', invalid='ignore'):
+                total = float(np.sum(value))
+            if math.isfinite(total):
+                continue
         finite = np.isfinite(value)
         if not finite.all():
             ok = finite.reshape(-1, *np.shape(s)).all(axis=0)
