@@ -121,6 +121,16 @@ def _collect_valid(js, s_m):
     return [m for _, m in js if abs(m.position[0] - s_m) < 1e-12]
 
 
+def _feed_until_answered(p, pub, js, s_m, timeout_s=20.0):
+    """Publish s_m until the node answers: the first samples can precede the match."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        pub.publish(Float64(data=s_m))
+        if p.spin_until(lambda: _collect_valid(js, s_m), 0.3):
+            return True
+    return False
+
+
 @pytest.mark.parametrize('bad_m, what', [
     (math.nan, 'nan'), (math.inf, 'inf'), (-math.inf, '-inf'), (-0.5, '-0.5'), (0.0, '0.0'),
     (0.30, '0.3'),      # triangle ABC does not close: s < |AC| - BC = 434.28 mm
@@ -136,8 +146,8 @@ def test_subscribe_mode_bad_input(tmp_path, bad_m, what):
         assert p.spin_until(lambda: pub.get_subscription_count() > 0
                             and p.node.count_publishers('joint_states') > 0, 20.0)
         valid = (0.50, 0.51)
-        pub.publish(Float64(data=valid[0]))
-        assert p.spin_until(lambda: _collect_valid(js, valid[0]), 5.0), node.output()
+        assert _feed_until_answered(p, pub, js, valid[0]), node.output()
+        p.spin_for(0.1)
         n_before = len(js)
         n_diag = len(diags)
         pub.publish(Float64(data=bad_m))
@@ -187,10 +197,12 @@ def test_stale_input(tmp_path):
         assert p.spin_until(lambda: any(statuses(a).get(INPUT, (None,))[0] == STALE
                                         for _, a in diags), 20.0), node.output()
         assert p.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
+        js = p.subscribe(JointState, 'joint_states')
+        assert _feed_until_answered(p, pub, js, 0.50), node.output()
         for i in range(25):
             pub.publish(Float64(data=0.50 + 1e-4 * i))
             p.spin_for(0.02)
-        assert statuses(diags[-1][1])[INPUT][0] == OK
+        assert p.spin_until(lambda: statuses(diags[-1][1])[INPUT][0] == OK, 3.0)
         fed_at = len(diags)
         p.spin_for(1.2)
         levels = [statuses(a)[INPUT][0] for _, a in diags[fed_at:] if INPUT in statuses(a)]
@@ -390,7 +402,8 @@ def test_gear_position_fault_on_bad_and_stale_input(tmp_path):
         assert p.spin_until(lambda: positions == ['FAULT'], 20.0), node.output()
         assert p.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
         s0_m = GEOMETRY.s0_mm * 1e-3
-        pub.publish(Float64(data=s0_m))
+        js = p.subscribe(JointState, 'joint_states')
+        assert _feed_until_answered(p, pub, js, s0_m), node.output()
         assert p.spin_until(lambda: positions[-1:] == ['DOWN'], 5.0), positions
         pub.publish(Float64(data=math.nan))
         assert p.spin_until(lambda: positions[-1:] == ['FAULT'], 5.0), positions
