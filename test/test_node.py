@@ -266,40 +266,49 @@ def test_out_of_range_parameter_rejected_at_start(tmp_path):
 def test_sim_time_generate_follows_clock(tmp_path):
     """use_sim_time: the generated law follows /clock, and every stamp is sim time.
 
-    With /clock at 10x real time a full 8 s stroke passes in under a second of wall time.
+    /clock runs at 10x real time, paced by the wall clock: the full 8 s stroke (Table 2) must
+    pass in under a second of wall time. Then /clock pauses: the law stops with it.
     """
     from rosgraph_msgs.msg import Clock
     params = {'use_sim_time': True, 'hold_s': 0.0, 'rate_hz': 100.0}
     with probe() as p, node_process(tmp_path, params) as node:
         clock_pub = p.node.create_publisher(Clock, '/clock', 10)
         js = p.subscribe(JointState, 'joint_states')
+        arrivals: list[float] = []
+        p.node.create_subscription(JointState, 'joint_states',
+                                   lambda m: arrivals.append(time.monotonic()), 1000)
         assert p.spin_until(lambda: clock_pub.get_subscription_count() > 0, 20.0)
         sim_ns = 1_000_000_000
-        # Until the node is on the clock, tick slowly; then run 8.5 sim s at 10x.
-        while not js:
+        while not js:  # until the node is on the clock, tick slowly
             clock_pub.publish(Clock(clock=_time_msg(sim_ns)))
             p.spin_for(0.02)
             sim_ns += 10_000_000
             assert sim_ns < 60_000_000_000, node.output()
         first_stamp_ns = _ns(js[0][1].header.stamp)
-        wall_start = time.monotonic()
-        end_ns = sim_ns + 8_500_000_000
-        while sim_ns < end_ns:
-            sim_ns += 10_000_000
+        # 10x real time: sim advances ten times the wall clock, published every ~1 ms.
+        wall0, sim0 = time.monotonic(), sim_ns
+        while sim_ns < sim0 + 8_500_000_000:
+            sim_ns = sim0 + int(10.0 * (time.monotonic() - wall0) * 1e9)
             clock_pub.publish(Clock(clock=_time_msg(sim_ns)))
             p.spin_for(0.001)
         p.spin_for(0.2)
-        wall_s = time.monotonic() - wall_start
+        # Paused: /clock stops, so does the law.
+        n_paused = len(js)
+        p.spin_for(1.0)
+        paused_extra = len(js) - n_paused
         assert node.alive()
     stamps = [_ns(m.header.stamp) for _, m in js]
     s_mm = [m.position[0] * 1e3 for _, m in js]
-    assert wall_s < 1.5  # 8.5 sim s at 10x is 0.85 s wall, plus spin overhead
+    end = GEOMETRY.s_end_mm
+    reached = next(i for i, s in enumerate(s_mm) if abs(s - end) < 1e-6)
+    moving = next(i for i, s in enumerate(s_mm) if s > GEOMETRY.s0_mm + 1e-6)
+    stroke_wall_s = arrivals[reached] - arrivals[moving - 1]
+    assert stroke_wall_s < 1.0, stroke_wall_s          # 8 s of sim time at 10x
     assert all(first_stamp_ns <= t <= sim_ns for t in stamps)  # sim stamps, not wall clock
-    assert max(s_mm) == pytest.approx(GEOMETRY.s_end_mm, abs=1e-6)  # the stroke completed
+    assert paused_extra <= 1                             # nothing moves while /clock pauses
     # The law in sim time: s = s0 + rate (t - t_start) wherever it is moving.
-    t0 = first_stamp_ns
     for t, s in zip(stamps, s_mm, strict=True):
-        expected = min(GEOMETRY.s0_mm + GEOMETRY.rate_mm_s * (t - t0) * 1e-9, GEOMETRY.s_end_mm)
+        expected = min(GEOMETRY.s0_mm + GEOMETRY.rate_mm_s * (t - first_stamp_ns) * 1e-9, end)
         assert s == pytest.approx(expected, abs=1e-6)
 
 

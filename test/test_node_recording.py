@@ -50,14 +50,15 @@ def _read_mcap(path: Path) -> dict[str, list]:
     return out
 
 
-def test_generate_recording_round_trip(tmp_path, caplog):
-    """SIGINT finishes a bag both readers accept, with no warning, matching what was sent."""
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_generate_recording_round_trip(tmp_path, caplog, sig):
+    """SIGINT or SIGTERM finishes a bag both readers accept, with no warning, as sent."""
     bag = tmp_path / 'bag'
     with probe() as p, node_process(tmp_path, {'record_path': str(bag), 'hold_s': 0.2,
                                                'rate_hz': 100.0}) as node:
         js = p.subscribe(JointState, 'joint_states')
         assert p.spin_until(lambda: len(js) > 150, 20.0), node.output()
-        code, _ = node.stop(signal.SIGINT)
+        code, _ = node.stop(sig)
     assert code == 0
     meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert meta['storage_identifier'] == 'mcap'

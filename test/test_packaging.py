@@ -53,6 +53,13 @@ def _installed_env(ws: Path) -> dict[str, str]:
     }
 
 
+def test_no_node_script_shadows_nodejs():
+    """`make setup` puts `gear-kinematics` in .venv/bin, and no script named `node`."""
+    bin_dir = Path(sys.executable).parent
+    assert (bin_dir / 'gear-kinematics').is_file()
+    assert not (bin_dir / 'node').exists()
+
+
 def test_colcon_layout(workspace):
     """The ament layout: marker, package.xml and config in share/, executables in lib/."""
     prefix = workspace / 'install' / 'gear_kinematics'
