@@ -16,6 +16,7 @@ import sys
 import tempfile
 from typing import NoReturn
 
+from gear_kinematics.argtypes import bounded
 from gear_kinematics.config import load_geometry
 from gear_kinematics.dyad import analyse_dyad, DyadReport
 from gear_kinematics.errors import GearKinematicsError
@@ -27,26 +28,6 @@ PROG = 'gear-kinematics'
 
 class UsageError(GearKinematicsError):
     """A command-line value that cannot be used."""
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a whole number, got {text!r}') from None
-    if value < 2:
-        raise argparse.ArgumentTypeError(f'must be at least 2, got {value}')
-    return value
-
-
-def _angle_deg(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a number of degrees, got {text!r}') from None
-    if not 0.0 < value < 90.0:
-        raise argparse.ArgumentTypeError(f'must lie in (0, 90) degrees, got {text}')
-    return value
 
 
 def _write_atomically(path: Path, text: str) -> None:
@@ -141,7 +122,8 @@ def build_parser() -> argparse.ArgumentParser:
                            description='Solve N stations evenly spaced in time over the '
                            'stroke, s(t) = s0 + rate t, and write the full state as CSV.')
     sweep.add_argument('--config', metavar='F', help=config_help)
-    sweep.add_argument('--stations', metavar='N', type=_positive_int, default=500,
+    sweep.add_argument('--stations', metavar='N', default=500,
+                       type=bounded(int, low=2, what='a whole number'),
                        help='number of stations, ends included (default 500, as the paper)')
     sweep.add_argument('--out', metavar='F.csv', help='write to this file (default: stdout)')
     sweep.set_defaults(func=_cmd_sweep)
@@ -150,7 +132,9 @@ def build_parser() -> argparse.ArgumentParser:
                           description='Dead-centre margins, the interior angle at H, the '
                           'gamma_min criterion and the corrective pair of Eq. 38.')
     dyad.add_argument('--config', metavar='F', help=config_help)
-    dyad.add_argument('--gamma-min', metavar='DEG', type=_angle_deg, default=None,
+    dyad.add_argument('--gamma-min', metavar='DEG', default=None,
+                      type=bounded(float, low=0.0, high=90.0, low_open=True, high_open=True,
+                                   what='a number of degrees'),
                       help='minimum transmission angle (default: dyad.gamma_min_deg)')
     dyad.add_argument('--json', action='store_true', help='print one JSON object')
     dyad.add_argument('--plot', metavar='F.png', help='draw the admissible (g, h) domain')

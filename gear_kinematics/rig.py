@@ -27,6 +27,7 @@ from typing import Any
 
 from gear_kinematics import health
 from gear_kinematics.actuator import StrokeLaw
+from gear_kinematics.argtypes import bounded
 from gear_kinematics.config import default_config_path, load_geometry
 from gear_kinematics.errors import GearKinematicsError
 from gear_kinematics.geometry import Geometry
@@ -341,31 +342,9 @@ def format_report(report: RigReport) -> str:
     return '\n'.join(lines)
 
 
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a number, got {text!r}') from None
-    if not value > 0.0 or not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f'must be a positive number, got {text}')
-    return value
-
-
-def _non_negative(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a number, got {text!r}') from None
-    if not value >= 0.0 or not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f'must be a number >= 0, got {text}')
-    return value
-
-
-def _probability(text: str) -> float:
-    value = _non_negative(text)
-    if value >= 1.0:
-        raise argparse.ArgumentTypeError(f'must be a probability in [0, 1), got {text}')
-    return value
+_POSITIVE = bounded(float, low=0.0, low_open=True)
+_NON_NEGATIVE = bounded(float, low=0.0)
+_PROBABILITY = bounded(float, low=0.0, high=1.0, high_open=True, what='a probability')
 
 
 def add_rig_parser(sub: Any, config_help: str) -> None:
@@ -373,19 +352,19 @@ def add_rig_parser(sub: Any, config_help: str) -> None:
     rig = sub.add_parser('rig', help='run the node end to end with a mock actuator and monitor',
                          description=__doc__.splitlines()[0] + ' Exit 0 only if every check '
                          'held.')
-    rig.add_argument('--duration', metavar='S', type=_positive, default=None,
+    rig.add_argument('--duration', metavar='S', type=_POSITIVE, default=None,
                      help='run time (default: one retract-extend cycle with its holds)')
-    rig.add_argument('--rate', metavar='HZ', type=_positive, default=100.0,
+    rig.add_argument('--rate', metavar='HZ', type=_POSITIVE, default=100.0,
                      help='mock sensor rate (default 100)')
-    rig.add_argument('--noise-mm', metavar='SIGMA', type=_non_negative, default=0.0,
+    rig.add_argument('--noise-mm', metavar='SIGMA', type=_NON_NEGATIVE, default=0.0,
                      help='Gaussian noise on the length, mm (default 0)')
-    rig.add_argument('--dropout', metavar='P', type=_probability, default=0.0,
+    rig.add_argument('--dropout', metavar='P', type=_PROBABILITY, default=0.0,
                      help='probability per sample that a dropout starts (default 0)')
-    rig.add_argument('--dropout-s', metavar='S', type=_positive, default=0.8,
+    rig.add_argument('--dropout-s', metavar='S', type=_POSITIVE, default=0.8,
                      help='length of a dropout, s (default 0.8, beyond the 0.5 s timeout)')
-    rig.add_argument('--hold-s', metavar='S', type=_non_negative, default=1.0,
+    rig.add_argument('--hold-s', metavar='S', type=_NON_NEGATIVE, default=1.0,
                      help='hold at each end of the stroke, s (default 1)')
-    rig.add_argument('--max-latency-ms', metavar='MS', type=_positive, default=20.0,
+    rig.add_argument('--max-latency-ms', metavar='MS', type=_POSITIVE, default=20.0,
                      help='p99 latency bound (default 20 ms)')
     rig.add_argument('--record', metavar='DIR',
                      help='recording directory (default recordings/rig-<timestamp>)')
