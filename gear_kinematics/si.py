@@ -80,7 +80,7 @@ def state_si(solution: Solution) -> StateSI:
     alpha, beta, delta, nu, lam = (angle[i] * RAD_PER_DEG for i in picks)
     rates = tuple(rate[i] * RAD_PER_DEG for i in picks)
     s_m = float(solution.s_mm) * M_PER_MM
-    positions, velocities = lower_pairs(alpha, beta, delta, nu, lam, rates,  # type: ignore
+    positions, velocities = lower_pairs(alpha, beta, delta, nu, lam, rates,
                                         s_m, float(solution.s_dot_mm_s) * M_PER_MM)
     pos = (solution.position.data * M_PER_MM).tolist()
     vel = (solution.velocity.data * M_PER_MM).tolist()
