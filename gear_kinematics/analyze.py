@@ -40,7 +40,7 @@ import zlib
 import numpy as np
 import numpy.typing as npt
 
-from gear_kinematics import health
+from gear_kinematics import health, topics
 from gear_kinematics.config import load_geometry
 from gear_kinematics.errors import AssemblyError, GearKinematicsError
 from gear_kinematics.geometry import Geometry, MOBILE_JOINTS
@@ -50,10 +50,10 @@ from gear_kinematics.si import JOINT_NAMES, M_PER_MM, RAD_PER_DEG
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 
-TOPIC_LENGTH = 'actuator/length'
-TOPIC_JOINT_STATES = 'joint_states'
-TOPIC_JOINTS = 'mechanism/joints'
-TOPIC_DIAGNOSTICS = 'diagnostics'
+TOPIC_LENGTH = topics.INPUT
+TOPIC_JOINT_STATES = topics.JOINT_STATES
+TOPIC_JOINTS = topics.JOINTS
+TOPIC_DIAGNOSTICS = topics.DIAGNOSTICS.lstrip('/')  # names are matched without the slash
 TYPE_LENGTH = 'std_msgs/msg/Float64'
 TYPE_JOINT_STATES = 'sensor_msgs/msg/JointState'
 TYPE_JOINTS = 'trajectory_msgs/msg/MultiDOFJointTrajectory'

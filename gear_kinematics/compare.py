@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from gear_kinematics import topics
 from gear_kinematics.config import load_geometry
 from gear_kinematics.errors import GearKinematicsError
 from gear_kinematics.geometry import Geometry, MOBILE_JOINTS
@@ -71,8 +72,8 @@ _MISSING_TEXT = frozenset({'', 'nan', 'null', 'none', 'na', 'n/a', '-'})
 # Fixed joint about which each mobile joint turns: its path is a circle about it.
 _PIVOT = {p: ('G' if p == 'H' else 'C') for p in MOBILE_JOINTS}
 _MM_PER_M = 1000.0
-_JOINTS_TOPIC = 'mechanism/joints'
-_LENGTH_TOPIC = 'actuator/length'
+_JOINTS_TOPIC = topics.JOINTS
+_LENGTH_TOPIC = topics.INPUT
 
 
 class ReferenceDataError(GearKinematicsError):
@@ -568,6 +569,12 @@ def read_reference_bag(path: str | os.PathLike[str], geometry: Geometry) -> Refe
     first message. Velocities and accelerations become the magnitudes |v| and |a| in mm/s and
     mm/s^2; joints absent from a message, or empty velocity / acceleration arrays, are missing.
 
+    Only the first stroke at the law's rate is compared: where the recording has
+    ``joint_states``, a joints message is kept only if the s_dot solved with it (velocity of
+    ``actuator_ab``, same header stamp) is the config's rate, and only while s keeps growing.
+    The node's own recordings hold at the stroke ends and may loop back; those samples are
+    not on the paper's law, so they are left out, not compared.
+
     Raises
     ------
     ReferenceDataError
@@ -580,14 +587,21 @@ def read_reference_bag(path: str | os.PathLike[str], geometry: Geometry) -> Refe
     source = Path(path)
     lengths: list[tuple[int, float]] = []
     joints: list[tuple[int, float, Any]] = []
+    s_dot_m_s: dict[float, float] = {}
     try:
         for file in _bag_files(source):
             with file.open('rb') as stream:
                 reader = make_reader(stream, decoder_factories=[DecoderFactory()])
                 for _, channel, message, msg in reader.iter_decoded_messages(
-                        topics=[_JOINTS_TOPIC, _LENGTH_TOPIC], log_time_order=True):
-                    if channel.topic == _LENGTH_TOPIC:
+                        topics=topics.both_spellings(_JOINTS_TOPIC, _LENGTH_TOPIC,
+                                                     topics.JOINT_STATES),
+                        log_time_order=True):
+                    if topics.same_topic(channel.topic, _LENGTH_TOPIC):
                         lengths.append((message.log_time, float(msg.data)))
+                    elif topics.same_topic(channel.topic, topics.JOINT_STATES):
+                        if len(msg.velocity):
+                            stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+                            s_dot_m_s[stamp] = float(msg.velocity[0])
                     else:
                         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
                         joints.append((message.log_time, stamp, msg))
@@ -597,6 +611,14 @@ def read_reference_bag(path: str | os.PathLike[str], geometry: Geometry) -> Refe
         raise ReferenceDataError(f'{source}: cannot decode the recording: {exc}') from None
     if not joints:
         raise ReferenceDataError(f'{source}: no message on {_JOINTS_TOPIC}')
+    if s_dot_m_s:
+        rate_m_s = geometry.rate_mm_s / _MM_PER_M
+        on_law = [j for j in joints
+                  if abs(s_dot_m_s.get(j[1], math.nan) - rate_m_s) <= 1e-9 * abs(rate_m_s)]
+        if not on_law:
+            raise ReferenceDataError(f'{source}: no {_JOINTS_TOPIC} message solved at the '
+                                     f'config rate {geometry.rate_mm_s:g} mm/s')
+        joints = on_law
     return table_from_messages(str(source), geometry, joints, lengths)
 
 
@@ -615,8 +637,18 @@ def table_from_messages(source: str, geometry: Geometry, joints: Sequence[tuple[
         times = np.array([t for t, _ in lengths])
         index = np.searchsorted(times, [t for t, _, _ in joints], side='right') - 1
         keep = index >= 0                       # joints solved before any length are dropped
-        s_mm = np.array([lengths[i][1] for i in index[keep]]) * _MM_PER_M
-        t_s = (s_mm - geometry.s0_mm) / geometry.rate_mm_s
+        s_mm = np.full(len(joints), np.nan)
+        s_mm[keep] = np.array([lengths[i][1] for i in index[keep]]) * _MM_PER_M
+        # The first stroke only: each kept length beyond every earlier one (holds, returns
+        # and later cycles would make the law's instants repeat).
+        direction = math.copysign(1.0, geometry.rate_mm_s)
+        reach = -math.inf
+        for i in np.flatnonzero(keep):
+            if direction * s_mm[i] > reach:
+                reach = direction * s_mm[i]
+            else:
+                keep[i] = False
+        t_s = (s_mm[keep] - geometry.s0_mm) / geometry.rate_mm_s
         msgs = [m for (_, _, m), k in zip(joints, keep, strict=True) if k]
         if not msgs:
             raise ReferenceDataError(f'{source}: every {_JOINTS_TOPIC} message precedes the '

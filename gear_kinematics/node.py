@@ -35,7 +35,7 @@ from std_msgs.msg import ColorRGBA, Float64, String
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from gear_kinematics import health
+from gear_kinematics import health, topics
 from gear_kinematics.actuator import ActuatorSample, RateEstimator, StrokeLaw
 from gear_kinematics.config import default_config_path, load_geometry
 from gear_kinematics.errors import AssemblyError, GearKinematicsError
@@ -46,12 +46,12 @@ from gear_kinematics.si import JOINT_NAMES, M_PER_MM, state_si, StateSI
 NODE_NAME = 'gear_kinematics'
 HARDWARE_ID = 'landing_gear_retraction_linkage'
 
-TOPIC_INPUT = 'actuator/length'
-TOPIC_JOINT_STATES = 'joint_states'
-TOPIC_JOINTS = 'mechanism/joints'
-TOPIC_MARKERS = 'mechanism/markers'
-TOPIC_DIAGNOSTICS = '/diagnostics'
-TOPIC_GEAR_POSITION = 'gear/position'
+TOPIC_INPUT = topics.INPUT
+TOPIC_JOINT_STATES = topics.JOINT_STATES
+TOPIC_JOINTS = topics.JOINTS
+TOPIC_MARKERS = topics.MARKERS
+TOPIC_DIAGNOSTICS = topics.DIAGNOSTICS
+TOPIC_GEAR_POSITION = topics.GEAR_POSITION
 
 OUTPUT_DEPTH = 1000          # one second of a 1 kHz burst
 MARKER_PERIOD_S = 0.1        # markers are decimated to 10 Hz

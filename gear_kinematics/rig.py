@@ -25,7 +25,7 @@ import tempfile
 import time
 from typing import Any
 
-from gear_kinematics import health
+from gear_kinematics import health, topics
 from gear_kinematics.actuator import StrokeLaw
 from gear_kinematics.argtypes import bounded
 from gear_kinematics.config import default_config_path, load_geometry
@@ -154,12 +154,12 @@ def run_rig(options: RigOptions) -> RigReport:
     cartesian: list[Any] = []
     positions: list[tuple[float, str]] = []
     diagnostics: list[tuple[float, dict[str, int]]] = []
-    pub = rig.create_publisher(Float64, 'actuator/length', reliable)
-    rig.create_subscription(JointState, 'joint_states',
+    pub = rig.create_publisher(Float64, topics.INPUT, reliable)
+    rig.create_subscription(JointState, topics.JOINT_STATES,
                             lambda m: answers.append((time.monotonic(), m)), reliable)
-    rig.create_subscription(MultiDOFJointTrajectory, 'mechanism/joints', cartesian.append,
+    rig.create_subscription(MultiDOFJointTrajectory, topics.JOINTS, cartesian.append,
                             reliable)
-    rig.create_subscription(String, 'gear/position',
+    rig.create_subscription(String, topics.GEAR_POSITION,
                             lambda m: positions.append((time.monotonic(), m.data)), latched)
 
     def on_diagnostics(msg: Any) -> None:
@@ -167,7 +167,7 @@ def run_rig(options: RigOptions) -> RigReport:
                   else int(s.level) for s in msg.status if s.name.startswith(NODE_PREFIX)}
         diagnostics.append((time.monotonic(), levels))
 
-    rig.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 100)
+    rig.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, 100)
 
     command = [sys.executable, '-m', 'gear_kinematics.node', '--ros-args',
                '-p', 'mode:=subscribe', '-p', f'record_path:={record_dir}',
@@ -177,7 +177,7 @@ def run_rig(options: RigOptions) -> RigReport:
     node = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
     try:
         deadline = time.monotonic() + 30.0
-        while pub.get_subscription_count() == 0 or rig.count_publishers('joint_states') == 0:
+        while pub.get_subscription_count() == 0 or rig.count_publishers(topics.JOINT_STATES) == 0:
             executor.spin_once(timeout_sec=0.05)
             if node.poll() is not None or time.monotonic() > deadline:
                 log.seek(0)
@@ -316,7 +316,7 @@ def _judge(report: RigReport, geometry: Geometry, law: StrokeLaw, options: RigOp
                                                 analysis.joints_deviation)
                   for d in group.values() if d.max_abs_error is not None]
     worst_dev = max(deviations, default=math.inf)
-    recorded_inputs = analysis.messages_per_topic.get('/actuator/length', 0)
+    recorded_inputs = analysis.messages_per_topic.get('/' + topics.INPUT, 0)
     checks.append(Check('recording_analyzed',
                         analysis.complete and worst_dev < 1e-9 and recorded_inputs == len(sent),
                         f'{sum(analysis.messages_per_topic.values())} messages, '

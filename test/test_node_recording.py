@@ -173,3 +173,45 @@ def test_unwritable_record_path_keeps_publishing(tmp_path):
     errors = [line for line in out.splitlines() if '[ERROR]' in line]
     assert len(errors) == 1 and 'a_file' in errors[0], out
     assert 'Traceback' not in out
+
+
+def test_offline_tools_on_a_node_recording(tmp_path):
+    """analyze, compare and plot read the node's own recording (holds and all).
+
+    Its outputs are the model at the recorded lengths, so analyze's deviations and compare's
+    RMSE (Eq. 30) are at rounding level; compare keeps only the stroke at the law's rate.
+    """
+    import json
+    bag = tmp_path / 'bag'
+    with probe() as p, node_process(tmp_path, {'record_path': str(bag), 'hold_s': 0.3,
+                                               'rate_hz': 100.0}) as node:
+        js = p.subscribe(JointState, 'joint_states')
+        assert p.spin_until(lambda: len(js) > 120, 20.0), node.output()
+        code, _ = node.stop(signal.SIGINT)
+    assert code == 0
+
+    def cli(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, '-m', 'gear_kinematics.cli', *args],
+                              capture_output=True, text=True, timeout=120)
+
+    analysis = cli('analyze', str(bag), '--json')
+    assert analysis.returncode == 0, analysis.stderr
+    report = json.loads(analysis.stdout)
+    for group in report['max_deviation'].values():
+        for deviation in group.values():
+            error = deviation.get('max_abs_error_m', deviation.get('max_abs_error_rad'))
+            assert error is not None and error < 1e-9
+    assert report['mu_H_max_deg'] == pytest.approx(163.9, abs=0.05)  # wheel-down, Section 3.4
+    assert report['dyad_warn_s'] > 0.0
+    comparison = cli('compare', '--reference', str(bag), '--json')
+    assert comparison.returncode == 0, comparison.stderr
+    metrics = json.loads(comparison.stdout)
+    assert metrics['samples'] > 50
+    for joint in ('B', 'H', 'F'):
+        for quantity in ('x', 'y', 'v', 'a'):
+            assert metrics[joint][quantity]['rmse'] < 1e-6, (joint, quantity)
+    figures = cli('plot', '--out', str(tmp_path / 'figs'), '--bag', str(bag))
+    assert figures.returncode == 0, figures.stderr
+    written = {Path(line).name for line in figures.stdout.split()}
+    assert {'fig13_trajectories_compared.png', 'fig14_velocity_compared.png',
+            'fig15_acceleration_compared.png'} <= written

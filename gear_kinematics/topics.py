@@ -1,0 +1,26 @@
+"""The node's topic names, shared by the node, the rig and the offline readers.
+
+Recordings carry fully qualified names (``/joint_states``); readers match a topic with or
+without its leading slash (:func:`same_topic`).
+"""
+
+INPUT = 'actuator/length'
+JOINT_STATES = 'joint_states'
+JOINTS = 'mechanism/joints'
+MARKERS = 'mechanism/markers'
+DIAGNOSTICS = '/diagnostics'
+GEAR_POSITION = 'gear/position'
+
+
+def same_topic(recorded: str, name: str) -> bool:
+    """Whether a recorded topic name is ``name``, leading slashes aside."""
+    return recorded.lstrip('/') == name.lstrip('/')
+
+
+def both_spellings(*names: str) -> list[str]:
+    """Each name with and without its leading slash, for exact-match topic filters."""
+    out: list[str] = []
+    for name in names:
+        bare = name.lstrip('/')
+        out += [bare, '/' + bare]
+    return out
