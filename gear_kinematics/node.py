@@ -59,6 +59,7 @@ DIAGNOSTIC_PERIOD_S = 1.0
 STALE_CHECK_PERIOD_S = 0.05
 SPIN_PERIOD_S = 0.1          # longest wait before a signal is noticed
 RECORDING_SWITCH_INTERVAL_S = 0.0005
+FLOAT_PARAMETERS = ('rate_hz', 'hold_s', 'input_timeout_s', 'rate_window_s')
 
 # The skeleton drawn in mechanism/markers: the actuator, the rigid block, the guiding dyad.
 LINKS = (('A', 'B'), ('B', 'C'), ('C', 'I'), ('C', 'D'), ('J', 'E'), ('E', 'F'), ('K', 'L'),
@@ -164,7 +165,18 @@ class GearKinematicsNode(Node):
 
     # Parameters -------------------------------------------------------------------------
 
+    def _accept_integers_for_floats(self, names: tuple[str, ...]) -> None:
+        """Let `-p rate_hz:=200` mean 200.0: ROS would refuse an integer for a double."""
+        overrides = getattr(self, '_parameter_overrides', None)  # rclpy keeps them here
+        if not isinstance(overrides, dict):
+            return
+        for name in names:
+            given = overrides.get(name)
+            if given is not None and given.type_ == Parameter.Type.INTEGER:
+                overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(given.value))
+
     def _declare_parameters(self) -> None:
+        self._accept_integers_for_floats(FLOAT_PARAMETERS)
         self.declare_parameter('mode', 'generate', _descriptor(
             'generate: the node runs the stroke law itself; subscribe: it follows '
             f'{TOPIC_INPUT} (std_msgs/Float64, m)', read_only=True))

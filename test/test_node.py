@@ -255,6 +255,18 @@ def test_bad_config_exits_with_one_line(tmp_path):
     assert str(bad) in lines[0] and 'fixed_joints_mm' in lines[0]
 
 
+def test_integer_given_for_a_float_parameter(tmp_path):
+    """`-p rate_hz:=25` is taken as 25.0 Hz (ROS alone would refuse an integer)."""
+    with probe() as p, node_process(tmp_path, {'rate_hz': 25, 'hold_s': 0}) as node:
+        js = p.subscribe(JointState, 'joint_states')
+        assert p.spin_until(lambda: len(js) > 3, 20.0), node.output()
+        start = len(js)
+        t0 = time.monotonic()
+        p.spin_for(2.0)
+        rate = (len(js) - start) / (time.monotonic() - t0)
+    assert rate == pytest.approx(25.0, rel=0.1)
+
+
 def test_out_of_range_parameter_rejected_at_start(tmp_path):
     """A parameter outside its descriptor's range stops the node with a one-line reason."""
     with node_process(tmp_path, {'rate_hz': -5.0}) as node:
