@@ -18,7 +18,7 @@ $(STAMP): requirements.txt setup.py package.xml
 # The main job: the node on the embedded Table 2 geometry, generate mode, recording into
 # recordings/<timestamp>/, until Ctrl-C.
 run: setup
-	$(PY) -m gear_kinematics.node --ros-args \
+	$(PY) -m gear_kinematics.ros.node --ros-args \
 		-p record_path:=recordings/$$(date +%Y%m%d-%H%M%S)
 
 lint: setup

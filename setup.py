@@ -10,9 +10,9 @@ PACKAGE = 'gear_kinematics'
 # The venv install (make setup) sets GEAR_KINEMATICS_VENV_INSTALL=1 so that no console script
 # named `node` lands in .venv/bin, where it would shadow Node.js. colcon builds install it in
 # lib/gear_kinematics, where `ros2 run gear_kinematics node` looks.
-console_scripts = ['gear-kinematics = gear_kinematics.cli:main']
+console_scripts = ['gear-kinematics = gear_kinematics.cli.main:main']
 if os.environ.get('GEAR_KINEMATICS_VENV_INSTALL') != '1':
-    console_scripts.append('node = gear_kinematics.node:main')
+    console_scripts.append('node = gear_kinematics.ros.node:main')
 
 setup(
     name=PACKAGE,

@@ -8,7 +8,7 @@
    change, ``gear/position`` on change; MCAP, zstd chunks of 1 MiB, as the Recorder writes.
    The values are the model's, solved vectorised; each topic's payload is serialized once by
    rosbags as a template and the value bytes of every message patched in with numpy at the
-   offsets :func:`gear_kinematics.analyze.cdr_layout` finds, so generation takes seconds.
+   offsets :func:`gear_kinematics.offline.analyze.cdr_layout` finds, so generation takes seconds.
    With ``--keep DIR`` the recording is written there once and reused by later runs.
 2. Times ``python -m gear_kinematics.cli analyze BAG --json`` end to end, in a fresh
    process each time (interpreter start and imports included), ``--repeat`` times, and
@@ -45,8 +45,9 @@ import numpy.typing as npt
 from rosbags.typesys import get_typestore, Stores
 
 import gear_kinematics as gk
-from gear_kinematics import analyze, health
-from gear_kinematics.si import JOINT_NAMES, M_PER_MM, RAD_PER_DEG
+from gear_kinematics.offline import analyze
+from gear_kinematics.ros import diagnostics as health
+from gear_kinematics.wire.si import JOINT_NAMES, M_PER_MM, RAD_PER_DEG
 
 RATE_HZ = 100
 MARKER_EVERY = 10            # ticks: 10 Hz

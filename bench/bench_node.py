@@ -57,7 +57,7 @@ def _start(target: str, ns: str, record_dir: str | None) -> subprocess.Popen[byt
     if target == 'relay':
         cmd = [sys.executable, str(REPO / 'bench' / 'relay.py')]
     else:
-        cmd = [sys.executable, '-m', 'gear_kinematics.node']
+        cmd = [sys.executable, '-m', 'gear_kinematics.ros.node']
     cmd += ['--ros-args', '-r', f'__ns:={ns}', '--log-level', 'warn']
     if target != 'relay':
         cmd += ['-p', 'mode:=subscribe', '-p', 'input_timeout_s:=5.0']

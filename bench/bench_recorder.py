@@ -1,4 +1,4 @@
-"""Benchmark of :class:`gear_kinematics.recorder.Recorder` (``python bench/bench_recorder.py``).
+"""Benchmark of :class:`gear_kinematics.bag.writer.Recorder` (``python bench/bench_recorder.py``).
 
 Three measurements on the node's realistic mix (per 1 kHz tick a JointState of 7 joints, a
 MultiDOFJointTrajectory of the 9 mobile joints and the Float64 input; a MarkerArray of 14
@@ -42,9 +42,9 @@ from std_msgs.msg import ColorRGBA, Float64
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from gear_kinematics import bagfile
-from gear_kinematics.geometry import MOBILE_JOINTS
-from gear_kinematics.recorder import _Adapter, _Encoder, _typestore, Recorder, TopicSpec
+from gear_kinematics.bag import bagfile
+from gear_kinematics.bag.writer import _Adapter, _Encoder, _typestore, Recorder, TopicSpec
+from gear_kinematics.model.topology import MOBILE_JOINTS
 
 ROUNDS = 7             # interleaved rounds per comparison; medians over them
 CALLS = 400            # calls per candidate per round in measurement 1

@@ -17,7 +17,7 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from gear_kinematics.si import JOINT_NAMES
+from gear_kinematics.wire.si import JOINT_NAMES
 
 
 class Relay(Node):

@@ -26,7 +26,7 @@ class NodeProcess:
 
     def __init__(self, tmp_path: Path, params: dict[str, Any] | None = None,
                  command: list[str] | None = None, env: dict[str, str] | None = None) -> None:
-        args = command or [sys.executable, '-m', 'gear_kinematics.node']
+        args = command or [sys.executable, '-m', 'gear_kinematics.ros.node']
         args = list(args) + ['--ros-args']
         for key, value in (params or {}).items():
             text = str(value).lower() if isinstance(value, bool) else str(value)

@@ -1,0 +1,655 @@
+"""Record what the node publishes, and its input, as a rosbag2 MCAP bag (ROS 2 Jazzy).
+
+The caller's thread pays for one CDR serialization and an append to a bounded queue. A
+background thread chunks, compresses and writes; every ``flush_interval_s`` it closes the chunk
+and fsyncs, so a kill or a power loss loses at most about that much (``gear-kinematics recover``
+then rebuilds the index). Nothing here raises into the publishing path: a message that cannot
+be recorded is dropped and counted, and the first failure stays in :attr:`Recorder.error` as
+one line for the node's diagnostics. The bag layout itself is :mod:`gear_kinematics.bag.bagfile`.
+
+CDR is made by rosbags' serializer from the installed ``.msg`` definitions, not by
+``rclpy.serialization.serialize_message``: the Jazzy wheels report the rmw's *estimated* size
+as the buffer length, so a JointState with an empty ``effort`` came out 4 bytes too long
+(uninitialised padding bytes, too) and strict readers reject it. Raw CDR given to
+:meth:`Recorder.write` is cut to the length its content defines, for the same reason.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable, Mapping, Sequence
+import contextlib
+from importlib.metadata import version
+import operator
+import os
+from pathlib import Path
+import threading
+import time
+from types import TracebackType
+from typing import Any, NamedTuple
+import weakref
+
+from mcap.writer import Writer
+import numpy as np
+from rosbags.interfaces import Nodetype
+from rosbags.typesys import get_types_from_msg, get_typestore, Stores
+from rosbags.typesys.store import Typestore
+
+from gear_kinematics.bag import bagfile
+from gear_kinematics.bag.bagfile import BagFile, BagTopic
+from gear_kinematics.errors import RecorderError
+
+_POLL_S = 0.01  # the writer thread's wake-up period when idle
+_YIELD_EVERY = 64  # messages the writer thread handles before it lets the caller run
+_UINT64_END = 2**64
+_RAW = (bytes, bytearray, memoryview)
+
+
+class TopicSpec(NamedTuple):
+    """One topic to record.
+
+    Attributes
+    ----------
+    name : str
+        The topic name as recorded; rosbag2 records fully qualified names, so pass the
+        publisher's ``topic_name`` (e.g. ``'/joint_states'``).
+    type_name : str
+        ``pkg/msg/Type``; its ``.msg`` files must be installed.
+    qos : rclpy QoSProfile, Mapping or None
+        The QoS the topic is published (or, for an input, offered) with; see
+        :func:`gear_kinematics.bag.bagfile.offered_qos`. None is rclpy's default profile.
+    """
+
+    name: str
+    type_name: str
+    qos: Any = None
+
+
+class RecorderStats(NamedTuple):
+    """A snapshot of a recording.
+
+    Attributes
+    ----------
+    written : dict[str, int]
+        Messages handed to the file, per topic. After a write failure some of them may not
+        have reached the disk; :attr:`Recorder.error` says how many did.
+    dropped : int
+        Messages not recorded: queue full, writer failed or closed, or not serializable.
+    queued : int
+        Messages waiting for the writer thread.
+    bytes_written : int
+        Serialized (CDR) bytes of the written messages, before compression.
+    file_bytes : int
+        Size of the ``.mcap`` file as of the writer's last write, in bytes.
+    """
+
+    written: dict[str, int]
+    dropped: int
+    queued: int
+    bytes_written: int
+    file_bytes: int
+
+
+# --- CDR --------------------------------------------------------------------------------
+
+_DTYPES = {'bool': np.bool_, 'byte': np.uint8, 'char': np.uint8, 'int8': np.int8,
+           'uint8': np.uint8, 'int16': np.int16, 'uint16': np.uint16, 'int32': np.int32,
+           'uint32': np.uint32, 'int64': np.int64, 'uint64': np.uint64,
+           'float32': np.float32, 'float64': np.float64}
+_PLACEHOLDER = 'structure_needs_at_least_one_member'  # rosbags' field of an empty message
+
+
+def _typestore(type_names: Sequence[str]) -> Typestore:
+    """A rosbags type store of exactly the definitions written into the bag's schemas."""
+    store = get_typestore(Stores.EMPTY)
+    for name in type_names:
+        store.register(get_types_from_msg(bagfile.message_definition(name), name))
+    for name in list(store.fielddefs):
+        store.get_msgdef(name)  # generate the code now, not on the first write() of a type
+    return store
+
+
+def _signed_byte(value: Any) -> int:
+    # rclpy holds a byte as bytes of length 1; rosbags packs it as a signed char.
+    number = value[0] if isinstance(value, (bytes, bytearray)) else int(value)
+    return number - 256 if number > 127 else number
+
+
+def _to_array(base: str) -> Callable[[Any], np.ndarray]:
+    dtype = np.dtype(_DTYPES[base])
+
+    def convert(value: Any) -> np.ndarray:
+        if isinstance(value, _RAW):
+            return np.frombuffer(value, dtype)
+        if isinstance(value, list) and value and isinstance(value[0], bytes):
+            return np.frombuffer(b''.join(value), dtype)  # rclpy's byte[]
+        return np.ascontiguousarray(value, dtype)  # rclpy's array.array, numpy, or a list
+
+    return convert
+
+
+def _then(read: Callable[[Any], Any], convert: Callable[[Any], Any]) -> Callable[[Any], Any]:
+    return lambda message: convert(read(message))
+
+
+class _Adapter:
+    """Makes message objects (rclpy's, or anything with the same attributes) serializable.
+
+    rosbags' serializer reads fields by attribute, so most rclpy messages pass as they are.
+    A type is copied into rosbags' dataclass only when a field needs converting: primitive
+    arrays and sequences (rclpy: ``array.array`` or lists; rosbags: numpy) and ``byte``.
+    """
+
+    def __init__(self, store: Typestore) -> None:
+        self._store = store
+        self._adapters: dict[str, Callable[[Any], Any] | None] = {}
+
+    def get(self, type_name: str) -> Callable[[Any], Any] | None:
+        """The converter of ``type_name``, or None if its objects serialize as they are."""
+        if type_name in self._adapters:
+            return self._adapters[type_name]
+        getters: list[Callable[[Any], Any]] = []
+        needed = False
+        for field, desc in self._store.fielddefs[type_name][1]:
+            if field == _PLACEHOLDER:
+                getters.append(lambda _message: 0)
+                needed = True
+                continue
+            read = operator.attrgetter(field)
+            convert = self._field(desc)
+            if convert is None:
+                getters.append(read)
+            else:
+                getters.append(_then(read, convert))
+                needed = True
+        adapter = None
+        if needed:
+            cls = self._store.types[type_name]
+
+            def adapter(message: Any) -> Any:
+                return cls(*[get(message) for get in getters])
+
+        self._adapters[type_name] = adapter
+        return adapter
+
+    def _field(self, desc: Any) -> Callable[[Any], Any] | None:
+        kind = desc[0]
+        if kind == Nodetype.BASE:
+            return _signed_byte if desc[1][0] == 'byte' else None
+        if kind == Nodetype.NAME:
+            return self.get(desc[1])
+        (item_kind, item), _count = desc[1]
+        if item_kind == Nodetype.BASE:
+            return None if item[0] == 'string' else _to_array(item[0])
+        inner = self.get(item)
+        if inner is None:
+            return None
+        return lambda items: [inner(x) for x in items]
+
+
+class _Encoder:
+    """CDR bytes of one message type, exactly as long as the content defines."""
+
+    def __init__(self, store: Typestore, adapter: _Adapter, type_name: str) -> None:
+        self.type_name = type_name
+        self._store = store
+        self._msgdef = store.get_msgdef(type_name)
+        self._adapt = adapter.get(type_name)
+
+    def __call__(self, message: Any) -> bytes | memoryview:
+        if isinstance(message, _RAW):
+            return bytes(self.trim(memoryview(message)))  # a copy: the caller may reuse it
+        if self._adapt is not None:
+            message = self._adapt(message)
+        return self._store.serialize_cdr(message, self.type_name)
+
+    def trim(self, raw: memoryview) -> memoryview:
+        """``raw`` without what follows the message (rclpy's stray bytes); raises if short."""
+        raw = raw.cast('B') if raw.format != 'B' or raw.ndim != 1 else raw
+        if len(raw) < 4 or raw[0] != 0 or raw[1] > 1:
+            raise RecorderError('not CDR: no CDR_LE/CDR_BE encapsulation header')
+        if raw[1] == 1:
+            end, _ = self._msgdef.getsize_cdr_to_ros1(raw[4:], 0, None, 0, self._store)
+        else:
+            _, end = self._msgdef.deserialize_cdr_be(raw[4:], 0, self._msgdef.cls, self._store)
+        if 4 + end > len(raw):
+            raise RecorderError(f'truncated CDR: {len(raw)} bytes, the content needs {4 + end}')
+        return raw[:4 + end]
+
+
+# --- the writer thread ------------------------------------------------------------------
+
+class _FirstError:
+    """The first failure of a recording, as one line; later ones are not kept."""
+
+    def __init__(self) -> None:
+        self.text: str | None = None
+
+    def set(self, text: str) -> None:
+        if self.text is None:
+            self.text = ' '.join(text.split())
+
+
+def _describe(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.strerror:
+        return exc.strerror
+    if isinstance(exc, RecorderError):
+        return str(exc)
+    return f'{type(exc).__name__}: {exc}' if str(exc) else type(exc).__name__
+
+
+class _Worker:
+    """Owns the open file; everything here but :meth:`stop` runs on the writer thread."""
+
+    def __init__(self, *, stream: Any, mcap: Writer, directory: Path, file_path: Path,
+                 topics: Sequence[BagTopic], flush_interval_s: float,
+                 custom_data: Mapping[str, str] | None, error: _FirstError) -> None:
+        self.queue: deque[tuple[int, int, int, int, bytes | memoryview]] = deque()
+        self.written = [0] * len(topics)
+        self.bytes_written = 0
+        self.file_bytes = stream.tell()
+        self.dropped = 0
+        self._stream = stream
+        self._mcap = mcap
+        self._directory = directory
+        self._file_path = file_path
+        self._topics = list(topics)
+        self._flush_interval_s = flush_interval_s
+        self._custom_data = custom_data
+        self._error = error
+        self._failed = False
+        self._durable = 0  # messages fsynced to disk
+        self._timed = False  # any message written yet
+        self._start_ns = 0
+        self._end_ns = 0
+        self._stop = False
+        self._wake = threading.Event()
+        self._stop_lock = threading.RLock()  # re-entered if a signal handler calls stop()
+        self.thread = threading.Thread(target=self._run, name='gear_kinematics.bag.writer',
+                                       daemon=True)
+
+    @property
+    def failed(self) -> bool:
+        return self._failed
+
+    def stop(self, timeout_s: float | None) -> None:
+        """Ask the thread to drain, finish the file and write metadata.yaml; wait for it.
+
+        Safe to call again, from any thread or from a signal handler that interrupted a call
+        already waiting: each call waits for the same thread.
+        """
+        self._stop = True
+        self._wake.set()
+        thread = self.thread
+        if thread is threading.current_thread() or thread.ident is None:
+            return
+        thread.join(timeout_s)
+        if thread.is_alive():
+            self._error.set(f'closing {self._file_path} timed out after {timeout_s} s; the file '
+                            'may be unfinished')
+            return
+        with self._stop_lock:  # messages that arrived after the last drain
+            leftover = len(self.queue)
+            self.queue.clear()
+            self.dropped += leftover
+
+    def _run(self) -> None:
+        try:
+            self._loop()
+        except Exception as exc:  # a bug here must still leave a readable file
+            self._fail('recording', exc)
+        finally:
+            self._finish()
+
+    def _loop(self) -> None:
+        last_flush = time.monotonic()
+        unflushed = 0
+        while True:
+            stopping = self._stop
+            unflushed += self._drain()
+            if unflushed and time.monotonic() - last_flush >= self._flush_interval_s:
+                self._flush()
+                last_flush, unflushed = time.monotonic(), 0
+            if stopping and not self.queue:
+                return
+            self._wake.wait(_POLL_S)
+
+    def _drain(self) -> int:
+        queue, add, written = self.queue, self._mcap.add_message, self.written
+        count = 0
+        while queue:
+            index, log_ns, publish_ns, sequence, data = queue.popleft()
+            if self._failed:
+                self.dropped += 1
+                continue
+            try:
+                add(index + 1, log_ns, data, publish_ns, sequence)
+            except Exception as exc:  # e.g. ENOSPC as a full chunk is written
+                self._fail('writing', exc)
+                self.dropped += 1
+                continue
+            written[index] += 1
+            self.bytes_written += len(data)
+            if self._timed:
+                self._start_ns = min(self._start_ns, log_ns)
+                self._end_ns = max(self._end_ns, log_ns)
+            else:
+                self._start_ns = self._end_ns = log_ns
+                self._timed = True
+            count += 1
+            if count % _YIELD_EVERY == 0:
+                time.sleep(0)  # hand the GIL to the publishing thread
+        if count:
+            self.file_bytes = self._stream.tell()
+        return count
+
+    def _flush(self) -> None:
+        if self._failed:
+            return
+        try:
+            self._mcap.flush()  # closes the chunk and writes its message indexes
+            os.fsync(self._stream.fileno())
+        except Exception as exc:
+            self._fail('flushing', exc)
+            return
+        self._durable = sum(self.written)
+        self.file_bytes = self._stream.tell()
+
+    def _fail(self, action: str, exc: BaseException) -> None:
+        self._failed = True
+        self._error.set(f'recording to {self._file_path} failed while {action}: '
+                        f'{_describe(exc)}; {self._durable} messages are on disk '
+                        f'(`gear-kinematics recover {self._directory}` indexes them)')
+
+    def metadata(self) -> dict[str, Any]:
+        """The bag metadata of what was written so far."""
+        count = sum(self.written)
+        topics = [t._replace(message_count=n) for t, n in zip(self._topics, self.written,
+                                                                   strict=True)]
+        span = BagFile(self._file_path.name, count, self._start_ns, self._end_ns)
+        return bagfile.bag_metadata([span], topics, custom_data=self._custom_data)
+
+    def _finish(self) -> None:
+        if not self._failed:
+            try:
+                metadata = self.metadata()
+                self._mcap.add_metadata(bagfile.ROSBAG2_METADATA,
+                                        bagfile.rosbag2_metadata_record(metadata))
+                self._mcap.finish()
+                self._stream.flush()
+                os.fsync(self._stream.fileno())
+                self.file_bytes = self._stream.tell()
+                self._stream.close()
+                bagfile.write_metadata(self._directory, metadata)
+            except Exception as exc:
+                self._fail('finishing the file', exc)
+        with contextlib.suppress(OSError):
+            self._stream.close()
+
+
+# --- the recorder -----------------------------------------------------------------------
+
+class _Topic:
+    __slots__ = ('index', 'name', 'encode', 'sequence')
+
+    def __init__(self, index: int, name: str, encode: _Encoder) -> None:
+        self.index = index
+        self.name = name
+        self.encode = encode
+        self.sequence = 0
+
+
+class Recorder:
+    """Records messages into a new rosbag2 directory: ``<dir>/<dir name>_0.mcap`` + metadata.
+
+    Parameters
+    ----------
+    directory : path
+        The bag directory. It is created (with its parents); if it exists it must be empty.
+    topics : sequence of TopicSpec
+        Every topic that :meth:`write` will be given.
+    compression : str
+        Chunk compression: ``'zstd'`` (default), ``'lz4'`` or ``'none'``.
+    chunk_size_bytes : int
+        A chunk is closed when it holds this many uncompressed bytes.
+    flush_interval_s : float
+        A chunk is also closed, and the file fsynced, this often, so a kill or a power loss
+        loses at most about this much recording (plus what is queued). Closing a chunk holds
+        the GIL for about 1 us per message in it (its message index is built in Python), so
+        a short interval also keeps the stalls it causes the publishing thread short: for
+        0.1 s of the node's 3 kHz mix, under 1 ms. Longer intervals compress a little better.
+    queue_size : int
+        Messages that may wait for the writer thread; more are dropped, not waited for.
+    custom_data : Mapping[str, str], optional
+        rosbag2's ``custom_data`` of the bag.
+
+    Raises
+    ------
+    RecorderError
+        For a setup that can never record (no topics, a duplicate topic, a type whose
+        ``.msg`` is not installed, an unreadable QoS, a bad option). A directory that cannot
+        be written does not raise: :attr:`error` says why and :meth:`write` drops.
+
+    Examples
+    --------
+    >>> with Recorder('run1', topics=[TopicSpec('joint_states', 'sensor_msgs/msg/JointState')]
+    ...               ) as recorder:                                        # doctest: +SKIP
+    ...     recorder.write('joint_states', msg, log_time_ns=node_clock_ns)
+    """
+
+    def __init__(self, directory: str | os.PathLike[str], *, topics: Sequence[TopicSpec],
+                 compression: str = 'zstd', chunk_size_bytes: int = 1 << 20,
+                 flush_interval_s: float = 0.1, queue_size: int = 10_000,
+                 custom_data: Mapping[str, str] | None = None) -> None:
+        self._directory = Path(directory)
+        name = Path(os.path.abspath(self._directory)).name or 'bag'
+        self._file_path = self._directory / f'{name}_0.mcap'
+        self._error = _FirstError()
+        self._accepting = False
+        self._worker: _Worker | None = None
+        self._drop_lock = threading.RLock()  # the caller's side only; never the writer's
+        self._dropped = 0
+        compression_kind = bagfile.compression_type(compression)
+        if not isinstance(chunk_size_bytes, int) or chunk_size_bytes < 1:
+            raise RecorderError(f'chunk_size_bytes must be a positive integer, got '
+                                f'{chunk_size_bytes!r}')
+        if not flush_interval_s > 0.0:
+            raise RecorderError(f'flush_interval_s must be positive, got {flush_interval_s!r}')
+        if not isinstance(queue_size, int) or queue_size < 1:
+            raise RecorderError(f'queue_size must be a positive integer, got {queue_size!r}')
+        if custom_data is not None and not all(
+                isinstance(k, str) and isinstance(v, str) for k, v in custom_data.items()):
+            raise RecorderError('custom_data must map strings to strings')
+        self._queue_size = queue_size
+        self._topics, bag_topics = self._prepare(topics)
+
+        try:
+            stream, mcap = self._open(bag_topics, compression_kind, chunk_size_bytes,
+                                      custom_data)
+        except Exception as exc:  # the path's fault: told through `error`, never raised
+            self._error.set(f'cannot record to {self._directory}: {_describe(exc)}')
+            return
+        self._worker = _Worker(stream=stream, mcap=mcap, directory=self._directory,
+                               file_path=self._file_path, topics=bag_topics,
+                               flush_interval_s=flush_interval_s, custom_data=custom_data,
+                               error=self._error)
+        self._worker.thread.start()
+        self._accepting = True
+        # Finish the file at interpreter exit if the owner never closed it.
+        self._finalizer = weakref.finalize(self, self._worker.stop, 30.0)
+
+    def _prepare(self, specs: Sequence[TopicSpec]) -> tuple[dict[str, _Topic], list[BagTopic]]:
+        if not specs:
+            raise RecorderError('no topics to record')
+        type_names = []
+        for spec in specs:
+            if not isinstance(spec, TopicSpec):
+                spec = TopicSpec(*spec)
+            if not isinstance(spec.name, str) or not spec.name:
+                raise RecorderError(f'topic name must be a non-empty string, got {spec.name!r}')
+            bagfile.message_definition(spec.type_name)  # raises, naming a type not installed
+            if spec.type_name not in type_names:
+                type_names.append(spec.type_name)
+        store = _typestore(type_names)
+        adapter = _Adapter(store)
+        encoders = {name: _Encoder(store, adapter, name) for name in type_names}
+        topics: dict[str, _Topic] = {}
+        bag_topics: list[BagTopic] = []
+        for index, spec in enumerate(TopicSpec(*s) for s in specs):
+            if spec.name in topics:
+                raise RecorderError(f'topic {spec.name!r} is given twice')
+            qos = bagfile.offered_qos(spec.qos, where=f'topic {spec.name}')
+            topics[spec.name] = _Topic(index, spec.name, encoders[spec.type_name])
+            bag_topics.append(BagTopic(spec.name, spec.type_name,
+                                       bagfile.type_hash(spec.type_name), (qos,)))
+        return topics, bag_topics
+
+    def _open(self, topics: Sequence[BagTopic], compression: Any, chunk_size_bytes: int,
+              custom_data: Mapping[str, str] | None) -> tuple[Any, Writer]:
+        self._directory.mkdir(parents=True, exist_ok=True)
+        if any(self._directory.iterdir()):
+            raise RecorderError('the directory already holds files (a bag is never '
+                                'written over)')
+        stream = open(self._file_path, 'xb')  # the writer thread closes it
+        try:
+            bagfile.fsync_directory(self._directory)
+            mcap = Writer(stream, chunk_size=chunk_size_bytes, compression=compression)
+            mcap.start(profile=bagfile.PROFILE, library=f'gear_kinematics recorder; mcap-python/'
+                       f'{version("mcap")}')
+            schema_ids: dict[str, int] = {}
+            for topic in topics:
+                if topic.type_name not in schema_ids:
+                    schema_ids[topic.type_name] = mcap.register_schema(
+                        topic.type_name, bagfile.SCHEMA_ENCODING,
+                        bagfile.message_definition(topic.type_name).encode())
+            for topic in topics:
+                mcap.register_channel(
+                    topic.name, bagfile.MESSAGE_ENCODING, schema_ids[topic.type_name],
+                    {'offered_qos_profiles': bagfile.qos_yaml(topic.offered_qos),
+                     'topic_type_hash': topic.type_hash})
+            # The version-9 metadata up front: a file cut short still has it for rosbag2.
+            initial = bagfile.bag_metadata([BagFile(self._file_path.name, 0, 0, 0)], topics,
+                                           custom_data=custom_data)
+            mcap.add_metadata(bagfile.ROSBAG2_METADATA, bagfile.rosbag2_metadata_record(initial))
+            stream.flush()
+            os.fsync(stream.fileno())
+        except BaseException:
+            stream.close()
+            with contextlib.suppress(OSError):
+                self._file_path.unlink()
+            raise
+        return stream, mcap
+
+    # The publishing path: no locks the writer holds, no I/O, no raising.
+    def write(self, topic: str, message: Any, log_time_ns: int,
+              publish_time_ns: int | None = None) -> bool:
+        """Queue one message; never blocks on the file and never raises.
+
+        Parameters
+        ----------
+        topic : str
+            One of the recorded topic names.
+        message : message object or bytes
+            A message of the topic's type (an rclpy message, or any object with its fields),
+            or its CDR (e.g. from ``rclpy.serialization.serialize_message``; cut to length).
+        log_time_ns : int
+            Receive/record time, ns since the epoch of the node's clock (rosbag2's
+            ``recv_timestamp``; ``ros2 bag play`` replays by it).
+        publish_time_ns : int, optional
+            Publish time, ns; defaults to ``log_time_ns``.
+
+        Returns
+        -------
+        bool
+            True if queued; False if dropped (counted in :attr:`stats`). The MCAP sequence
+            number counts every call per topic, so gaps in a bag mark dropped messages.
+        """
+        entry = self._topics.get(topic)
+        if entry is None:
+            self._drop(f'no topic {topic!r} in this recording')
+            return False
+        entry.sequence = sequence = (entry.sequence + 1) & 0xFFFFFFFF
+        worker = self._worker
+        if not self._accepting or worker is None or worker.failed:
+            self._drop()
+            return False
+        if len(worker.queue) >= self._queue_size:
+            self._drop()
+            return False
+        if publish_time_ns is None:
+            publish_time_ns = log_time_ns
+        try:
+            if not (0 <= log_time_ns < _UINT64_END and 0 <= publish_time_ns < _UINT64_END):
+                raise RecorderError(f'time out of range: log {log_time_ns!r}, publish '
+                                    f'{publish_time_ns!r} ns')
+            data = entry.encode(message)
+        except Exception as exc:  # a bad message must not stop the node
+            self._drop(f'cannot record a message on {topic}: {_describe(exc)}')
+            return False
+        worker.queue.append((entry.index, log_time_ns, publish_time_ns, sequence, data))
+        return True
+
+    def _drop(self, reason: str | None = None) -> None:
+        with self._drop_lock:
+            self._dropped += 1
+        if reason is not None:
+            self._error.set(reason)
+
+    def close(self, timeout_s: float | None = 30.0) -> None:
+        """Write what is queued, finish the file (summary, indexes) and write metadata.yaml.
+
+        Idempotent, and safe from a signal-driven shutdown: a second call, from any thread or
+        from a signal handler, waits for the same finish. Later writes are dropped.
+
+        Parameters
+        ----------
+        timeout_s : float or None
+            How long to wait for the writer thread; None waits as long as it takes.
+        """
+        self._accepting = False
+        if self._worker is not None:
+            self._worker.stop(timeout_s)
+            if not self._worker.thread.is_alive():
+                self._finalizer.detach()
+
+    @property
+    def error(self) -> str | None:
+        """The first failure (opening, writing, a bad message), one line; None if none."""
+        return self._error.text
+
+    @property
+    def stats(self) -> RecorderStats:
+        """Messages written per topic, dropped and queued, and bytes, as of now."""
+        worker = self._worker
+        with self._drop_lock:
+            dropped = self._dropped
+        if worker is None:
+            return RecorderStats({t: 0 for t in self._topics}, dropped, 0, 0, 0)
+        written = list(worker.written)
+        return RecorderStats({t.name: written[t.index] for t in self._topics.values()},
+                             dropped + worker.dropped, len(worker.queue), worker.bytes_written,
+                             worker.file_bytes)
+
+    @property
+    def directory(self) -> Path:
+        """The bag directory."""
+        return self._directory
+
+    @property
+    def file_path(self) -> Path:
+        """The ``.mcap`` file inside it."""
+        return self._file_path
+
+    @property
+    def closed(self) -> bool:
+        """True once :meth:`close` has finished (or recording never started)."""
+        return self._worker is None or (not self._accepting
+                                        and not self._worker.thread.is_alive())
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 traceback: TracebackType | None) -> None:
+        self.close()
+

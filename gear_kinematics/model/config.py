@@ -1,0 +1,194 @@
+"""Load and validate a geometry file (msg_configs/landing_gear.yaml is Table 2).
+
+Every error is a :class:`ConfigError` with one line that names the file, the key and the
+value, or the station at which the mechanism stops assembling.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from gear_kinematics.errors import AssemblyError, ConfigError
+from gear_kinematics.model.geometry import BRANCH_SIGN, Geometry
+from gear_kinematics.model.kinematics import d2_mm, REASON_ABC
+
+#: The Table 2 geometry in the source tree (an installed package finds it via ament).
+SOURCE_CONFIG = Path(__file__).resolve().parents[2] / 'msg_configs' / 'landing_gear.yaml'
+
+# section -> (required keys, optional keys); a value of 'xy' is a point, else a number.
+_SCHEMA: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    'fixed_joints_mm': (('A', 'C', 'G'), ()),
+    'links_mm': (('BC', 'CD', 'CI', 'JE', 'EF', 'GH', 'HI', 'KL'), ()),
+    'block_angles_deg': (('theta', 'phi', 'psi'), ()),
+    'actuator': (('s0_mm', 'rate_mm_s', 'stroke_time_s'), ()),
+    'dyad': (('gamma_min_deg',), ()),
+    'assembly': ((), ('B', 'H')),
+    'indication': ((), ('down_tolerance_mm', 'up_tolerance_mm', 'hysteresis_mm')),
+}
+_OPTIONAL_SECTIONS = ('assembly', 'indication')
+# Stations at which the loader checks that the dyad closes, besides the exact extremes.
+_CHECK_STATIONS = 2001
+
+
+def default_config_path() -> Path:
+    """The packaged geometry file, from the source tree or the installed share directory."""
+    if SOURCE_CONFIG.is_file():
+        return SOURCE_CONFIG
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        share = Path(get_package_share_directory('gear_kinematics'))
+        return share / 'msg_configs' / 'landing_gear.yaml'
+    except (ImportError, LookupError, ValueError):  # no ament index: name the missing file
+        return SOURCE_CONFIG
+
+
+def _number(where: str, value: Any, *, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f'{where}: expected a number, got {value!r}')
+    number = float(value)
+    if not math.isfinite(number):
+        raise ConfigError(f'{where}: expected a finite number, got {value!r}')
+    if positive and number <= 0.0:
+        raise ConfigError(f'{where}: must be positive, got {value!r}')
+    return number
+
+
+def _point(where: str, value: Any) -> tuple[float, float]:
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise ConfigError(f'{where}: expected a point [x, y], got {value!r}')
+    return _number(f'{where}[0]', value[0]), _number(f'{where}[1]', value[1])
+
+
+def _sections(data: Any) -> dict[str, Mapping[str, Any]]:
+    if not isinstance(data, Mapping):
+        raise ConfigError(f'expected a mapping of sections, got {type(data).__name__}')
+    for key in data:
+        if key not in _SCHEMA:
+            raise ConfigError(f'unknown key {key!r} (expected one of {", ".join(_SCHEMA)})')
+    out: dict[str, Mapping[str, Any]] = {}
+    for section, (required, optional) in _SCHEMA.items():
+        if section not in data:
+            if section in _OPTIONAL_SECTIONS:
+                out[section] = {}
+                continue
+            raise ConfigError(f'missing key {section!r}')
+        body = data[section]
+        if not isinstance(body, Mapping):
+            raise ConfigError(f'{section}: expected a mapping, got {body!r}')
+        for key in body:
+            if key not in required + optional:
+                raise ConfigError(f'unknown key {f"{section}.{key}"!r} '
+                                  f'(expected {", ".join(required + optional)})')
+        for key in required:
+            if key not in body:
+                raise ConfigError(f'missing key {section}.{key}')
+        out[section] = body
+    return out
+
+
+def geometry_from_mapping(data: Any) -> Geometry:
+    """Build and validate a :class:`Geometry` from the parsed YAML mapping."""
+    sec = _sections(data)
+    fixed = {k: _point(f'fixed_joints_mm.{k}', v) for k, v in sec['fixed_joints_mm'].items()}
+    links = {k: _number(f'links_mm.{k}', v, positive=True) for k, v in sec['links_mm'].items()}
+    angles = {k: _number(f'block_angles_deg.{k}', v) for k, v in sec['block_angles_deg'].items()}
+    act = sec['actuator']
+    s0 = _number('actuator.s0_mm', act['s0_mm'], positive=True)
+    rate = _number('actuator.rate_mm_s', act['rate_mm_s'])
+    if rate == 0.0:
+        raise ConfigError('actuator.rate_mm_s: must be non-zero, got 0')
+    stroke_time = _number('actuator.stroke_time_s', act['stroke_time_s'], positive=True)
+    gamma_min = _number('dyad.gamma_min_deg', sec['dyad']['gamma_min_deg'])
+    if not 0.0 < gamma_min < 90.0:
+        raise ConfigError(f'dyad.gamma_min_deg: must lie in (0, 90), got {gamma_min!r}')
+    branches = {}
+    for joint in ('B', 'H'):
+        side = sec['assembly'].get(joint, Geometry.__dataclass_fields__[f'branch_{joint}']
+                                   .default)
+        if side not in BRANCH_SIGN:
+            raise ConfigError(f'assembly.{joint}: expected left or right, got {side!r}')
+        branches[f'branch_{joint}'] = side
+    tolerances = {key: _number(f'indication.{key}', value, positive=key != 'hysteresis_mm')
+                  for key, value in sec['indication'].items()}
+    if tolerances.get('hysteresis_mm', 0.0) < 0.0:
+        raise ConfigError('indication.hysteresis_mm: must be >= 0, got '
+                          f'{tolerances["hysteresis_mm"]!r}')
+    for a, b in (('A', 'C'), ('A', 'G'), ('C', 'G')):
+        if fixed[a] == fixed[b]:
+            raise ConfigError(f'fixed_joints_mm: {a} and {b} coincide at {list(fixed[a])}')
+    geometry = Geometry(
+        A_mm=fixed['A'], C_mm=fixed['C'], G_mm=fixed['G'],
+        BC_mm=links['BC'], CD_mm=links['CD'], CI_mm=links['CI'], JE_mm=links['JE'],
+        EF_mm=links['EF'], GH_mm=links['GH'], HI_mm=links['HI'], KL_mm=links['KL'],
+        theta_deg=angles['theta'], phi_deg=angles['phi'], psi_deg=angles['psi'],
+        s0_mm=s0, rate_mm_s=rate, stroke_time_s=stroke_time, gamma_min_deg=gamma_min,
+        branch_B=branches['branch_B'], branch_H=branches['branch_H'], **tolerances)
+    check_stroke(geometry)
+    return geometry
+
+
+def check_stroke(geometry: Geometry) -> None:
+    """Raise :class:`ConfigError` unless the mechanism assembles over the whole stroke.
+
+    Triangle ABC closes on an interval of s, so checking both stroke ends is exact. The dyad
+    is checked at the exact extremes of d2 (see :func:`gear_kinematics.model.dyad.d2_extremes`) and
+    on a grid of stations.
+    """
+    d0, b = geometry.AC_mm, geometry.BC_mm
+    lo, hi = abs(d0 - b), d0 + b
+    for t_s, s in ((0.0, geometry.s0_mm), (geometry.stroke_time_s, geometry.s_end_mm)):
+        if not lo < s < hi:
+            raise ConfigError(
+                f'actuator: s = {s:.3f} mm at t = {t_s:g} s is outside ({lo:.3f}, {hi:.3f}) mm'
+                f', where {REASON_ABC}')
+    from gear_kinematics.model.dyad import d2_extremes  # dyad builds on kinematics, as does this
+    extremes = d2_extremes(geometry)
+    stations_s = np.concatenate([np.linspace(0.0, geometry.stroke_time_s, _CHECK_STATIONS),
+                                 [extremes.t_max_s, extremes.t_min_s]])
+    d2 = d2_mm(geometry, geometry.s_at(stations_s))
+    g, h = geometry.GH_mm, geometry.HI_mm
+    far = np.flatnonzero(d2 >= g + h)
+    near = np.flatnonzero(d2 <= abs(g - h))
+    for idx, limit, name in ((far, f'g + h = {g + h:.3f}', 'beyond'),
+                             (near, f'|g - h| = {abs(g - h):.3f}', 'below')):
+        if idx.size:
+            i = int(idx[np.argmin(stations_s[idx])])
+            raise ConfigError(
+                f'dyad: d2 = {d2[i]:.3f} mm at t = {stations_s[i]:.3f} s (s = '
+                f'{geometry.s_at(stations_s[i]):.3f} mm) is {name} {limit} mm: the guiding dyad '
+                'GH-HI cannot close')
+
+
+def load_geometry(path: str | os.PathLike[str] | None = None) -> Geometry:
+    """Load and validate a geometry file; ``None`` loads the packaged Table 2 geometry.
+
+    Raises
+    ------
+    ConfigError
+        With one line naming the file and what is wrong with it.
+    """
+    file = Path(path) if path is not None else default_config_path()
+    try:
+        text = file.read_text(encoding='utf-8')
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f'{file}: cannot read: {exc}') from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+        problem = getattr(exc, 'problem', None) or str(exc).splitlines()[0]
+        raise ConfigError(f'{file}: malformed YAML{where}: {problem}') from None
+    try:
+        return geometry_from_mapping(data)
+    except ConfigError as exc:
+        raise ConfigError(f'{file}: {exc}') from None
+    except AssemblyError as exc:  # pragma: no cover - check_stroke reports these first
+        raise ConfigError(f'{file}: {exc}') from None

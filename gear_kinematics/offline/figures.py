@@ -1,0 +1,355 @@
+"""The paper's figures as PNG files: `gear-kinematics plot` (Sections 3.1-3.4).
+
+Figures 7, 8, 9 and 11 come from the model alone, over the 500 stations of Table 2; with a
+reference (a CSV export or a recording, see :mod:`gear_kinematics.offline.compare`) Figures 13-15
+overlay it on the model for the joints B, H and F, with the deviations below; the design
+domain of Section 3.4 is :func:`gear_kinematics.offline.plots.plot_dyad_domain`. matplotlib
+is imported inside the functions, with the Agg backend, so the rest of the package never needs it.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from dataclasses import dataclass
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gear_kinematics.errors import GearKinematicsError
+from gear_kinematics.model.config import load_geometry
+from gear_kinematics.model.dyad import analyse_dyad, interior_angle_deg
+from gear_kinematics.model.geometry import Geometry
+from gear_kinematics.model.kinematics import solve, unwrap_deg
+from gear_kinematics.model.sweep import stroke_sweep, Sweep
+from gear_kinematics.model.topology import MOBILE_JOINTS
+from gear_kinematics.offline import compare
+from gear_kinematics.offline.compare import Comparison
+
+#: Stations of the model curves: the paper's 500 (Table 2).
+STATIONS = 500
+#: The joints compared in Figures 13-15.
+COMPARED_JOINTS = ('B', 'H', 'F')
+#: The links of the skeleton (Figure 8), by kind.
+ACTUATOR_LINKS = (('A', 'B'),)
+BLOCK_LINKS = (('B', 'C'), ('C', 'D'), ('C', 'I'), ('J', 'E'), ('E', 'F'), ('K', 'L'))
+DYAD_LINKS = (('G', 'H'), ('H', 'I'))
+FIXED_JOINTS = ('A', 'C', 'G')
+_DPI = 120
+_REF_MARKERS = ('o', 's', '^', 'D')
+_REF_COLOURS = ('tab:orange', 'tab:green', 'tab:purple', 'tab:brown')
+
+
+class PlotError(GearKinematicsError):
+    """A figure that cannot be written."""
+
+
+@dataclass(frozen=True)
+class Figures:
+    """The files one `plot` run wrote, in order."""
+
+    paths: tuple[Path, ...]
+
+
+def _pyplot() -> Any:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _save(fig: Any, path: Path) -> Path:
+    plt = _pyplot()
+    try:
+        if fig.get_layout_engine() is None:
+            fig.tight_layout()
+        fig.savefig(path, dpi=_DPI, bbox_inches='tight', pad_inches=0.15)
+    except OSError as exc:
+        raise PlotError(f'cannot write {path}: {exc.strerror or exc}') from None
+    finally:
+        plt.close(fig)
+    return path
+
+
+def plot_trajectories(sweep: Sweep, geometry: Geometry, path: Path) -> Path:
+    """Figure 7: the paths of the nine mobile joints over the stroke, with the fixed joints."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7.5, 7.5))
+    cmap = plt.get_cmap('tab10')
+    for i, p in enumerate(MOBILE_JOINTS):
+        xy = sweep.solution.position[p]
+        ax.plot(xy[:, 0], xy[:, 1], color=cmap(i), label=p)
+        ax.plot(*xy[0], 'o', color=cmap(i), markersize=4)
+        ax.plot(*xy[-1], 's', color=cmap(i), markersize=4)
+        ax.annotate(p, xy[0], textcoords='offset points', xytext=(5, 5))
+    _fixed(ax, geometry)
+    ax.plot([], [], 'ko', markersize=4, label='t = 0 (wheel down)')
+    ax.plot([], [], 'ks', markersize=4, label=f't = {geometry.stroke_time_s:g} s (retracted)')
+    ax.set_title('Trajectories of the mobile joints (Figure 7)')
+    _plane(ax)
+    ax.legend(loc='best', fontsize=8, ncol=2)
+    return _save(fig, path)
+
+
+def _plane(ax: Any, adjustable: str = 'datalim') -> None:
+    ax.set_xlabel('x [mm]')
+    ax.set_ylabel('y [mm]')
+    ax.set_aspect('equal', adjustable=adjustable)
+    ax.grid(True, alpha=0.3)
+
+
+def _fixed(ax: Any, geometry: Geometry) -> None:
+    for name, xy in zip(FIXED_JOINTS, (geometry.A_mm, geometry.C_mm, geometry.G_mm), strict=True):
+        ax.plot(*xy, marker='^', color='black', markersize=10, linestyle='none')
+        ax.annotate(name, xy, textcoords='offset points', xytext=(6, -12), fontweight='bold')
+    ax.plot([], [], marker='^', color='black', linestyle='none', label='fixed joints A, C, G')
+
+
+def plot_skeleton(geometry: Geometry, path: Path) -> Path:
+    """Figure 8: the skeleton at both limiting positions, t = 0 and t = T (Section 3.1)."""
+    plt = _pyplot()
+    t_s = np.array([0.0, geometry.stroke_time_s])
+    sol = solve(geometry, geometry.s_at(t_s), geometry.rate_mm_s, 0.0)
+    alpha = unwrap_deg(sol.angle_deg['alpha'])
+    fig, axes = plt.subplots(1, 2, figsize=(12.0, 8.0), sharex=True, sharey=True,
+                             layout='constrained')
+    titles = ('(a) extended, wheel down', '(b) fully retracted, wheel up')
+    fixed = {'A': geometry.A_mm, 'C': geometry.C_mm, 'G': geometry.G_mm}
+    for k, (ax, title) in enumerate(zip(axes, titles, strict=True)):
+        pts = {**fixed, **{p: tuple(sol.position[p][k]) for p in MOBILE_JOINTS}}
+        for links, colour, width, label in (
+                (ACTUATOR_LINKS, 'tab:red', 5.0, 'actuator AB'),
+                (BLOCK_LINKS, 'tab:blue', 2.5, 'rigid block BC-CD-CI-JE-EF-KL'),
+                (DYAD_LINKS, 'tab:green', 2.5, 'guiding dyad GH-HI')):
+            for a, b in links:
+                ax.plot([pts[a][0], pts[b][0]], [pts[a][1], pts[b][1]], color=colour,
+                        linewidth=width, solid_capstyle='round')
+            ax.plot([], [], color=colour, linewidth=width, label=label)
+        for p in MOBILE_JOINTS:
+            ax.plot(*pts[p], 'o', color='white', markeredgecolor='black', markersize=6)
+            ax.annotate(p, pts[p], textcoords='offset points', xytext=(6, 4))
+        _fixed(ax, geometry)
+        ax.set_title(f'{title}\nAB = {sol.s_mm[k]:.2f} mm, alpha = {alpha[k]:.2f} deg')
+        _plane(ax, adjustable='box')  # shared axes: both panels at one scale
+    axes[0].legend(loc='lower right', fontsize=8)
+    fig.suptitle('Limiting configurations of the mechanism (Figure 8)')
+    return _save(fig, path)
+
+
+def plot_interior_angle_h(sweep: Sweep, geometry: Geometry, path: Path) -> Path:
+    """Figure 9: the interior angle at H, with the dead centres and the gamma_min limits."""
+    plt = _pyplot()
+    t = sweep.t_s
+    mu = interior_angle_deg(sweep.solution.d2_mm, geometry.GH_mm, geometry.HI_mm)
+    gamma = geometry.gamma_min_deg
+    fig, ax = plt.subplots(figsize=(8.0, 5.0))
+    ax.plot(t, mu, color='tab:blue', linewidth=2, label='interior angle at H, mu_H')
+    ax.axhline(180.0, color='tab:red', label='stretch dead centre (180 deg)')
+    ax.axhline(0.0, color='tab:purple', label='fold dead centre (0 deg)')
+    ax.axhline(180.0 - gamma, color='tab:orange', linestyle='--',
+               label=f'180 - gamma_min = {180 - gamma:g} deg')
+    ax.axhline(gamma, color='tab:cyan', linestyle='--', label=f'gamma_min = {gamma:g} deg')
+    bad = (mu > 180.0 - gamma) | (mu < gamma)
+    if np.any(bad):
+        ax.fill_between(t, 0, 180, where=bad, color='tab:red', alpha=0.12, step='mid',
+                        label='gamma_min criterion not met')
+    i = int(np.argmin(mu))
+    ax.annotate(f'min {mu[i]:.1f} deg at t = {t[i]:.2f} s', (t[i], mu[i]),
+                textcoords='offset points', xytext=(0, -18), ha='center')
+    ax.set_xlabel('t [s]')
+    ax.set_ylabel('mu_H [deg]')
+    ax.set_ylim(-10.0, 195.0)
+    ax.set_title('Angle between GH and HI at joint H (Figure 9)')
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='upper right', bbox_to_anchor=(1.0, 0.74), fontsize=8)
+    return _save(fig, path)
+
+
+def plot_alpha(sweep: Sweep, path: Path) -> Path:
+    """Figure 11: the input angle alpha (direction of B->A), unwrapped (Section 3.1)."""
+    plt = _pyplot()
+    t = sweep.t_s
+    alpha = unwrap_deg(sweep.solution.angle_deg['alpha'])
+    fig, ax = plt.subplots(figsize=(8.0, 5.0))
+    ax.plot(t, alpha, color='tab:blue', linewidth=2, label='alpha')
+    i = int(np.argmin(alpha))
+    ax.plot(t[i], alpha[i], 'ko', label=f'minimum {alpha[i]:.2f} deg at t = {t[i]:.2f} s')
+    ax.set_xlabel('t [s]')
+    ax.set_ylabel('alpha [deg]')
+    ax.set_title('Input angle alpha (Figure 11)')
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='best', fontsize=8)
+    return _save(fig, path)
+
+
+def _label(comparison: Comparison, quantity: str = '') -> str:
+    label = Path(comparison.source).name
+    k = comparison.velocity_offset.offset
+    return label + (f' (velocity offset {k})' if k and quantity == 'v' else '')
+
+
+def plot_compared_trajectories(sweep: Sweep, comparisons: Sequence[Comparison],
+                               path: Path) -> Path:
+    """Figure 13: the paths of B, H and F, model and references."""
+    plt = _pyplot()
+    joints = _compared_joints(comparisons, ('x', 'y'))
+    fig, axes = plt.subplots(1, len(joints), figsize=(5.0 * len(joints), 5.0), squeeze=False,
+                             layout='constrained')
+    for ax, p in zip(axes[0], joints, strict=True):
+        xy = sweep.solution.position[p]
+        ax.plot(xy[:, 0], xy[:, 1], color='tab:blue', linewidth=2, label='analytical model')
+        for n, c in enumerate(comparisons):
+            qx, qy = c.get(p, 'x'), c.get(p, 'y')
+            if qx is None or qy is None:
+                continue
+            ok = qx.valid & qy.valid
+            ax.plot(qx.reference[ok], qy.reference[ok], linestyle='none',
+                    marker=_REF_MARKERS[n % 4], color=_REF_COLOURS[n % 4], markersize=3,
+                    markerfacecolor='none', label=_label(c))
+        ax.set_title(f'Joint {p}')
+        _plane(ax)
+        ax.legend(loc='best', fontsize=8)
+    fig.suptitle('Compared trajectories (Figure 13)')
+    return _save(fig, path)
+
+
+def _compared_joints(comparisons: Sequence[Comparison], quantities: Sequence[str]
+                     ) -> tuple[str, ...]:
+    return tuple(p for p in COMPARED_JOINTS
+                 if any(c.get(p, q) is not None for c in comparisons for q in quantities))
+
+
+def _model_curve(sweep: Sweep, geometry: Geometry, joint: str, quantity: str,
+                 comparison: Comparison) -> np.ndarray:
+    sol = sweep.solution
+    if quantity == 'a':
+        return np.asarray(np.hypot(*sol.acceleration[joint].T))
+    if comparison.velocity_mode.get(joint) == 'tangent':
+        sign = comparison.velocity_sign.get(joint, 1.0)
+        return sign * compare.tangential_velocity_mm_s(geometry, sol, joint)
+    return np.asarray(np.hypot(*sol.velocity[joint].T))
+
+
+def plot_compared_quantity(sweep: Sweep, geometry: Geometry, comparisons: Sequence[Comparison],
+                           quantity: str, path: Path) -> Path:
+    """Figures 14 (quantity 'v') and 15 ('a'): B, H and F against time, with the deviations.
+
+    The velocity is the one compared: the speed, or the velocity along the path tangent for a
+    signed reference (see :func:`gear_kinematics.offline.compare.compare_reference`).
+    """
+    plt = _pyplot()
+    joints = _compared_joints(comparisons, (quantity,))
+    fig, axes = plt.subplots(2, len(joints), figsize=(5.0 * len(joints), 6.5), squeeze=False,
+                             sharex=True, gridspec_kw={'height_ratios': (3, 1)},
+                             layout='constrained')
+    unit = compare.UNITS[quantity].replace('2', '^2')
+    for col, p in enumerate(joints):
+        top, bottom = axes[0, col], axes[1, col]
+        drawn: set[tuple[str, float]] = set()
+        for n, c in enumerate(comparisons):
+            item = c.get(p, quantity)
+            if item is None:
+                continue
+            key = (c.velocity_mode.get(p, 'speed'), c.velocity_sign.get(p, 1.0))
+            if quantity == 'a':
+                key = ('a', 1.0)
+            if key not in drawn:
+                label = 'analytical model' + (' (along the path tangent)'
+                                              if key[0] == 'tangent' else '')
+                top.plot(sweep.t_s, _model_curve(sweep, geometry, p, quantity, c),
+                         color='tab:blue', linewidth=2, linestyle='-' if not drawn else '--',
+                         label=label)
+                drawn.add(key)
+            ok = item.valid
+            style = dict(linestyle='none', marker=_REF_MARKERS[n % 4],
+                         color=_REF_COLOURS[n % 4], markersize=3, markerfacecolor='none')
+            top.plot(item.t_s[ok], item.reference[ok], label=_label(c, quantity), **style)
+            bottom.plot(item.t_s[ok], item.reference[ok] - item.analytical[ok], **style)
+        top.set_title(f'Joint {p}')
+        top.set_ylabel(f'{compare.LABELS[quantity]} [{unit}]')
+        top.grid(True, alpha=0.3)
+        top.legend(loc='best', fontsize=8)
+        bottom.axhline(0.0, color='tab:blue', linewidth=1)
+        bottom.set_xlabel('t [s]')
+        bottom.set_ylabel(f'reference - model [{unit}]')
+        bottom.grid(True, alpha=0.3)
+    number = 14 if quantity == 'v' else 15
+    fig.suptitle(f'Compared {compare.LABELS[quantity]} (Figure {number})')
+    return _save(fig, path)
+
+
+def write_figures(geometry: Geometry, out_dir: str | os.PathLike[str],
+                  comparisons: Sequence[Comparison] = ()) -> Figures:
+    """Write every figure into ``out_dir`` (created if needed) and return the paths.
+
+    Parameters
+    ----------
+    geometry : Geometry
+        The mechanism.
+    out_dir : path
+        Directory of the PNG files.
+    comparisons : sequence of Comparison
+        References compared with the model
+        (:func:`gear_kinematics.offline.compare.compare_reference`);
+        with any, Figures 13-15 are drawn too.
+    """
+    from gear_kinematics.offline.plots import plot_dyad_domain
+
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise PlotError(f'cannot create {out}: {exc.strerror or exc}') from None
+    sweep = stroke_sweep(geometry, STATIONS)
+    paths = [plot_trajectories(sweep, geometry, out / 'fig07_trajectories.png'),
+             plot_skeleton(geometry, out / 'fig08_limiting_positions.png'),
+             plot_interior_angle_h(sweep, geometry, out / 'fig09_interior_angle_H.png'),
+             plot_alpha(sweep, out / 'fig11_input_angle_alpha.png')]
+    domain = out / 'dyad_design_domain.png'
+    try:
+        plot_dyad_domain(analyse_dyad(geometry), domain)
+    except OSError as exc:
+        raise PlotError(f'cannot write {domain}: {exc.strerror or exc}') from None
+    paths.append(domain)
+    if comparisons:
+        if _compared_joints(comparisons, ('x', 'y')):
+            paths.append(plot_compared_trajectories(sweep, comparisons,
+                                                    out / 'fig13_trajectories_compared.png'))
+        for quantity, name in (('v', 'fig14_velocity_compared.png'),
+                               ('a', 'fig15_acceleration_compared.png')):
+            if _compared_joints(comparisons, (quantity,)):
+                paths.append(plot_compared_quantity(sweep, geometry, comparisons, quantity,
+                                                    out / name))
+    return Figures(tuple(paths))
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    """Run ``gear-kinematics plot``."""
+    geometry = load_geometry(args.config)
+    tables = []
+    if args.reference is not None:
+        tables.append(compare.read_reference(args.reference, geometry))
+    if args.bag is not None:
+        tables.append(compare.read_reference_bag(args.bag, geometry))
+    # The default joints of compare are B, H and F, those of Figures 13-15.
+    comparisons = [compare.compare_reference(geometry, table) for table in tables]
+    for path in write_figures(geometry, args.out, comparisons).paths:
+        print(path)
+    return 0
+
+
+def add_plot_parser(sub: Any, config_help: str) -> None:
+    """Register ``plot`` on the subparsers of :func:`gear_kinematics.cli.main.build_parser`."""
+    parser = sub.add_parser(
+        'plot', help='draw the figures of the paper as PNG files',
+        description='Figures 7, 8, 9 and 11 and the dyad design domain from the model; with a '
+        'reference CSV or a recording, Figures 13-15 compare it with the model (joints B, H, '
+        'F; velocity offset found automatically, as in compare).')
+    parser.add_argument('--out', metavar='DIR', required=True, help='directory of the PNGs')
+    parser.add_argument('--config', metavar='F', help=config_help)
+    parser.add_argument('--reference', metavar='F.csv',
+                        help='reference CSV (or recording) to compare with the model')
+    parser.add_argument('--bag', metavar='BAG', help='recording (rosbag2 directory or .mcap)')
+    parser.set_defaults(func=cmd_plot)

@@ -1,0 +1,131 @@
+"""Health of the live mechanism: the diagnostic statuses the node publishes (pure Python).
+
+Levels follow diagnostic_msgs/DiagnosticStatus: OK 0, WARN 1, ERROR 2, STALE 3. Values are
+in SI (m, rad), each key naming its unit; messages are for people and quote degrees.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from gear_kinematics.model.geometry import Geometry
+from gear_kinematics.wire.si import M_PER_MM, RAD_PER_DEG
+
+OK, WARN, ERROR, STALE = 0, 1, 2, 3
+LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', STALE: 'STALE'}
+
+DYAD = 'Guiding dyad'
+INPUT = 'Actuator input'
+TRANSMISSION_B = 'Transmission angle at B'
+RECORDER = 'Recorder'
+
+
+class Status(NamedTuple):
+    """One diagnostic status, before it becomes a message."""
+
+    name: str
+    level: int
+    message: str
+    values: tuple[tuple[str, str], ...]
+
+
+def _fmt(value: float) -> str:
+    return f'{value:.6g}'
+
+
+def dyad_status(geometry: Geometry, d2_mm: float, mu_H_deg: float | None) -> Status:
+    """The guiding dyad: WARN outside the gamma_min band, ERROR at or past a dead centre.
+
+    ``mu_H_deg`` is None when the dyad cannot close, so there is no angle at H to report.
+    """
+    g, h, gamma = geometry.GH_mm, geometry.HI_mm, geometry.gamma_min_deg
+    stretch_mm = g + h - d2_mm
+    fold_mm = d2_mm - abs(g - h)
+    lengths = (('d2_m', _fmt(d2_mm * M_PER_MM)),
+               ('stretch_margin_m', _fmt(stretch_mm * M_PER_MM)),
+               ('fold_margin_m', _fmt(fold_mm * M_PER_MM)))
+    if mu_H_deg is None or stretch_mm <= 0.0 or fold_mm <= 0.0:
+        side = 'stretch' if stretch_mm <= 0.0 else 'fold'
+        return Status(DYAD, ERROR, f'{side} dead centre reached or passed: d2 = {d2_mm:.2f} mm,'
+                      f' margin {min(stretch_mm, fold_mm):.2f} mm', lengths)
+    margin_deg = min(mu_H_deg - gamma, 180.0 - gamma - mu_H_deg)
+    if margin_deg < 0.0:
+        level = WARN
+        message = (f'transmission angle at H {mu_H_deg:.1f} deg is outside '
+                   f'[{gamma:g}, {180 - gamma:g}] deg (gamma_min {gamma:g} deg)')
+    else:
+        level = OK
+        message = f'transmission angle at H {mu_H_deg:.1f} deg within gamma_min {gamma:g} deg'
+    return Status(DYAD, level, message, lengths + (
+        ('mu_H_rad', _fmt(mu_H_deg * RAD_PER_DEG)),
+        ('gamma_min_margin_rad', _fmt(margin_deg * RAD_PER_DEG)),
+    ))
+
+
+def transmission_b_status(geometry: Geometry, mu_B_deg: float) -> Status:
+    """The transmission angle at B between the actuator and the crank CB."""
+    gamma = geometry.gamma_min_deg
+    margin_deg = min(mu_B_deg - gamma, 180.0 - gamma - mu_B_deg)
+    level = OK if margin_deg >= 0.0 else WARN
+    verb = 'within' if level == OK else 'outside'
+    return Status(TRANSMISSION_B, level,
+                  f'transmission angle at B {mu_B_deg:.1f} deg {verb} '
+                  f'[{gamma:g}, {180 - gamma:g}] deg', (
+                      ('mu_B_rad', _fmt(mu_B_deg * RAD_PER_DEG)),
+                      ('gamma_min_margin_rad', _fmt(margin_deg * RAD_PER_DEG)),
+                  ))
+
+
+DOWN, IN_TRANSIT, UP, FAULT = 'DOWN', 'IN_TRANSIT', 'UP', 'FAULT'
+GEAR_POSITION_KEY = 'gear_position'
+
+
+def gear_position(geometry: Geometry, s_mm: float, previous: str | None = None) -> str:
+    """The gear position indication at a valid actuator length: DOWN, IN_TRANSIT or UP.
+
+    DOWN within ``down_tolerance_mm`` of s0 (wheel-down), UP within ``up_tolerance_mm`` of
+    the stroke end (wheel-up). Leaving DOWN or UP takes ``hysteresis_mm`` more, so that a
+    noisy length at the threshold does not make the indication flicker. FAULT, for invalid
+    or stale input, is the caller's call.
+    """
+    down_band = geometry.down_tolerance_mm
+    up_band = geometry.up_tolerance_mm
+    if previous == DOWN:
+        down_band += geometry.hysteresis_mm
+    elif previous == UP:
+        up_band += geometry.hysteresis_mm
+    if abs(s_mm - geometry.s0_mm) <= down_band:
+        return DOWN
+    if abs(s_mm - geometry.s_end_mm) <= up_band:
+        return UP
+    return IN_TRANSIT
+
+
+def input_status(geometry: Geometry, s_mm: float, rejected: str | None = None,
+                 previous_position: str | None = None) -> Status:
+    """The actuator input: OK within the stroke, WARN beyond it, ERROR when impossible.
+
+    Its values carry the gear position indication (:func:`gear_position`).
+    """
+    lo, hi = sorted((geometry.s0_mm, geometry.s_end_mm))
+    position = (FAULT if rejected is not None
+                else gear_position(geometry, s_mm, previous_position))
+    values = (('s_m', _fmt(s_mm * M_PER_MM)), ('stroke_min_m', _fmt(lo * M_PER_MM)),
+              ('stroke_max_m', _fmt(hi * M_PER_MM)), (GEAR_POSITION_KEY, position))
+    if rejected is not None:
+        return Status(INPUT, ERROR, rejected, values)
+    if lo <= s_mm <= hi:
+        return Status(INPUT, OK, f's = {s_mm:.3f} mm within the stroke', values)
+    return Status(INPUT, WARN, f's = {s_mm:.3f} mm outside the stroke [{lo:.3f}, {hi:.3f}] mm',
+                  values)
+
+
+def stale_input_status(geometry: Geometry, age_s: float | None, timeout_s: float) -> Status:
+    """STALE: no valid input within the timeout (``age_s`` None: none ever arrived)."""
+    lo, hi = sorted((geometry.s0_mm, geometry.s_end_mm))
+    message = ('no input received yet' if age_s is None or not math.isfinite(age_s)
+               else f'no input for {age_s:.2f} s (timeout {timeout_s:g} s)')
+    return Status(INPUT, STALE, message, (
+        ('stroke_min_m', _fmt(lo * M_PER_MM)), ('stroke_max_m', _fmt(hi * M_PER_MM)),
+        (GEAR_POSITION_KEY, FAULT)))
