@@ -1,4 +1,10 @@
-"""Errors of gear_kinematics, rooted at one base class."""
+"""Errors of gear_kinematics, rooted at one base class, and the one-line text of any error.
+
+Every class the package raises on purpose is here, so a caller catches
+:class:`GearKinematicsError` (the command line prints it as one line and exits 2) or one of
+its kinds: the model's (:class:`ConfigError`, :class:`AssemblyError`), the bag's
+(:class:`BagError` and its kinds), the offline tools' and the command line's.
+"""
 
 
 class GearKinematicsError(Exception):
@@ -9,8 +15,39 @@ class ConfigError(GearKinematicsError):
     """A geometry file or value that cannot describe this mechanism."""
 
 
-class RecorderError(GearKinematicsError):
-    """A recording that cannot be set up, or a directory that is not a readable bag."""
+class BagError(GearKinematicsError):
+    """A path that is not a readable bag, or a bag file that cannot be read or rewritten."""
+
+
+class RecorderError(BagError):
+    """A recording that cannot be set up (topics, types, QoS or options)."""
+
+
+class CorruptRecordError(BagError):
+    """An MCAP record that cannot be read: where a torn or damaged file stops being usable."""
+
+
+class IrregularPayloadError(GearKinematicsError):
+    """A CDR payload the layout walker cannot lay out (big-endian, cut short, unknown type).
+
+    The offline reader then decodes that payload with the generic decoder instead.
+    """
+
+
+class AnalysisError(GearKinematicsError):
+    """A recording that cannot be analysed (one line naming the file and why)."""
+
+
+class ReferenceDataError(GearKinematicsError):
+    """A reference table, file or comparison option that cannot be used."""
+
+
+class PlotError(GearKinematicsError):
+    """A figure that cannot be written."""
+
+
+class UsageError(GearKinematicsError):
+    """A command-line value that cannot be used."""
 
 
 class AssemblyError(GearKinematicsError, ValueError):
@@ -31,3 +68,18 @@ class AssemblyError(GearKinematicsError, ValueError):
         self.s_mm = s_mm
         self.reason = reason
         super().__init__(f'station {station}: s_mm={s_mm!r}: {reason}')
+
+
+def one_line(exc: BaseException) -> str:
+    """An error as one line of text, white space folded.
+
+    An OSError gives its strerror, this package's errors their message, anything else its
+    type and message (``ValueError: ...``).
+    """
+    if isinstance(exc, OSError) and exc.strerror:
+        text = exc.strerror
+    elif isinstance(exc, GearKinematicsError):
+        text = str(exc) or type(exc).__name__
+    else:
+        text = f'{type(exc).__name__}: {exc}' if str(exc) else type(exc).__name__
+    return ' '.join(text.split())
