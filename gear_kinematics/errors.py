@@ -50,6 +50,10 @@ class UsageError(GearKinematicsError):
     """A command-line value that cannot be used."""
 
 
+class InputMessageError(GearKinematicsError):
+    """An input message the node cannot take (malformed CDR, a joint missing, bad lengths)."""
+
+
 class AssemblyError(GearKinematicsError, ValueError):
     """An actuator length at which the linkage cannot assemble.
 
