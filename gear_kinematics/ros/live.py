@@ -1,0 +1,366 @@
+"""The live view: an embedded Foxglove WebSocket server (``foxglove_port``).
+
+It serves, to any number of Foxglove clients:
+
+- every topic the node publishes, as ``cdr`` channels with ``ros2msg`` schemas, carrying the
+  very bytes the node publishes and records (:meth:`LiveView.publish`);
+- ``/mechanism/scene`` (``foxglove.SceneUpdate``): one entity per link of
+  :data:`~gear_kinematics.model.topology.LINKS` (a line coloured by its group, the guiding
+  dyad by its diagnostic level) and one per joint (a sphere and its label), in ``frame_id``;
+- ``/mechanism/transforms`` (``foxglove.FrameTransforms``): a frame ``<frame_id>/<P>`` at
+  every mobile joint P, child of ``frame_id``, so the 3D panel has the frame tree;
+- ``/mechanism/dyad`` (JSON): mu_H, the gamma_min band and the dead-centre margins as plain
+  numbers, for a plot;
+- the node's clock through the server's time capability (sim time under ``use_sim_time``).
+
+Nothing here waits for a client. The SDK queues each client's messages (at most
+:data:`BACKLOG_MESSAGES`) and drops the oldest when a client does not keep up; the scene is
+only built when someone subscribes to it, at most every :data:`SCENE_PERIOD_S` of the node's
+clock. No rclpy here: the node hands over bytes and SI states.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+import math
+import threading
+from typing import NamedTuple
+
+import foxglove
+from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
+from foxglove.messages import (
+    Color,
+    FrameTransform,
+    FrameTransforms,
+    KeyValuePair,
+    LinePrimitive,
+    LinePrimitiveLineType,
+    Point3,
+    Pose,
+    Quaternion,
+    SceneEntity,
+    SceneUpdate,
+    SpherePrimitive,
+    TextPrimitive,
+    Timestamp,
+    Vector3,
+)
+from foxglove.websocket import Capability, ChannelView, Client, ServerListener, WebSocketServer
+
+from gear_kinematics.errors import GearKinematicsError
+from gear_kinematics.model.geometry import Geometry
+from gear_kinematics.model.topology import FIXED_JOINTS, LinkGroup, LINKS, MOBILE_JOINTS
+from gear_kinematics.wire.si import M_PER_MM, StateSI
+
+SCENE_TOPIC = '/mechanism/scene'
+TRANSFORMS_TOPIC = '/mechanism/transforms'
+DYAD_TOPIC = '/mechanism/dyad'
+SERVER_NAME = 'gear_kinematics'
+#: The scene and the transforms are decimated to 10 Hz of the node's clock, as the markers.
+SCENE_PERIOD_S = 0.1
+#: Messages queued per client before the oldest are dropped (the SDK's default).
+BACKLOG_MESSAGES = 1024
+#: The subprotocol foxglove-sdk 0.30 accepts; clients must offer it.
+SUBPROTOCOL = 'foxglove.sdk.v1'
+
+# Diagnostic levels (diagnostic_msgs/DiagnosticStatus): OK, WARN, ERROR, STALE.
+_LEVEL_NAMES = ('OK', 'WARN', 'ERROR', 'STALE')
+
+LINK_THICKNESS_M = 0.012
+JOINT_DIAMETER_M = 0.03
+LABEL_HEIGHT_M = 0.03
+LABEL_FONT_PX = 14.0
+
+GROUP_COLORS: dict[LinkGroup, tuple[float, float, float, float]] = {
+    'actuator': (0.95, 0.55, 0.10, 1.0),
+    'block': (0.20, 0.45, 0.95, 1.0),
+    'dyad': (0.20, 0.80, 0.30, 1.0),
+}
+#: The dyad's colour by diagnostic level: OK keeps the group colour.
+DYAD_LEVEL_COLORS = (GROUP_COLORS['dyad'], (1.0, 0.75, 0.0, 1.0), (0.90, 0.10, 0.10, 1.0),
+                     (0.55, 0.55, 0.55, 1.0))
+FIXED_JOINT_COLOR = (0.35, 0.35, 0.35, 1.0)
+MOBILE_JOINT_COLOR = (0.95, 0.95, 0.95, 1.0)
+LABEL_COLOR = (1.0, 1.0, 1.0, 1.0)
+
+_DYAD_SCHEMA = {
+    'title': 'gear_kinematics.DyadState',
+    'type': 'object',
+    'properties': {
+        'mu_H_deg': {'type': 'number', 'description': 'transmission angle at H'},
+        'gamma_min_deg': {'type': 'number', 'description': 'lower edge of the band'},
+        'gamma_max_deg': {'type': 'number', 'description': '180 - gamma_min, upper edge'},
+        'd2_mm': {'type': 'number', 'description': 'span |GI| of the dyad'},
+        'stretch_margin_mm': {'type': 'number', 'description': 'g + h - d2'},
+        'fold_margin_mm': {'type': 'number', 'description': 'd2 - |g - h|'},
+        'level': {'type': 'string', 'description': 'dyad diagnostic level'},
+    },
+}
+
+
+class LiveViewError(GearKinematicsError):
+    """The live view cannot start (the port is in use, the host cannot be bound)."""
+
+
+class LiveTopic(NamedTuple):
+    """A topic the node publishes, as the live view serves it.
+
+    ``topic`` is the fully qualified name (``/joint_states``), ``type_name`` is
+    ``pkg/msg/Type`` and ``schema_text`` the complete concatenated ``ros2msg`` definition (as
+    the recorder writes it). A ``latched`` topic (published on change only) is sent again to
+    each new subscriber.
+    """
+
+    topic: str
+    type_name: str
+    schema_text: str
+    latched: bool = False
+
+
+class _Subscriptions(ServerListener):
+    """Server listener: notes the topics a client just subscribed to (called off-thread)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._fresh: set[str] = set()
+
+    def on_subscribe(self, client: Client, channel: ChannelView) -> None:
+        with self._lock:
+            self._fresh.add(channel.topic)
+
+    def take(self) -> set[str]:
+        with self._lock:
+            fresh, self._fresh = self._fresh, set()
+        return fresh
+
+
+def _color(rgba: tuple[float, float, float, float]) -> Color:
+    return Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
+
+
+def _timestamp(time_ns: int) -> Timestamp:
+    sec, nsec = divmod(time_ns, 1_000_000_000)
+    return Timestamp(sec, nsec)
+
+
+def level_name(level: int) -> str:
+    """'OK', 'WARN', 'ERROR' or 'STALE' for a diagnostic level."""
+    return _LEVEL_NAMES[level] if 0 <= level < len(_LEVEL_NAMES) else str(level)
+
+
+class LiveView:
+    """The embedded Foxglove WebSocket server of the node.
+
+    Parameters
+    ----------
+    host : str
+        Address to bind (``127.0.0.1``: loopback only; the server has no authentication).
+    port : int
+        TCP port; 0 picks a free one (see :attr:`port`).
+    topics : sequence of LiveTopic
+        The node's topics, served as ``cdr`` channels with ``ros2msg`` schemas.
+    frame_id : str
+        Frame of the scene (the node's ``frame_id``).
+    geometry : Geometry
+        The mechanism: its fixed joints (mm) and the dyad's g, h and gamma_min.
+
+    Raises
+    ------
+    LiveViewError
+        If the server cannot bind ``host:port`` (one line naming both and the reason).
+    """
+
+    def __init__(self, *, host: str, port: int, topics: Sequence[LiveTopic], frame_id: str,
+                 geometry: Geometry) -> None:
+        self.frame_id = frame_id
+        self._geometry = geometry
+        self._fixed_m = {name: (xy[0] * M_PER_MM, xy[1] * M_PER_MM) for name, xy in
+                         zip(FIXED_JOINTS, (geometry.A_mm, geometry.C_mm, geometry.G_mm),
+                             strict=True)}
+        self._context = foxglove.Context()
+        self._channels: dict[str, foxglove.Channel] = {}
+        self._latched: dict[str, tuple[bytes, int] | None] = {}
+        for spec in topics:
+            schema = foxglove.Schema(name=spec.type_name, encoding='ros2msg',
+                                     data=spec.schema_text.encode('utf-8'))
+            self._channels[spec.topic] = foxglove.Channel(
+                spec.topic, schema=schema, message_encoding='cdr', context=self._context)
+            if spec.latched:
+                self._latched[spec.topic] = None
+        self._scene = SceneUpdateChannel(SCENE_TOPIC, context=self._context)
+        self._transforms = FrameTransformsChannel(TRANSFORMS_TOPIC, context=self._context)
+        self._dyad = foxglove.Channel(DYAD_TOPIC, schema=_DYAD_SCHEMA, context=self._context)
+        self._subscriptions = _Subscriptions()
+        try:
+            self._server: WebSocketServer | None = foxglove.start_server(
+                name=SERVER_NAME, host=host, port=port, capabilities=[Capability.Time],
+                server_listener=self._subscriptions, context=self._context,
+                message_backlog_size=BACKLOG_MESSAGES)
+        except RuntimeError as exc:
+            reason = str(exc).removeprefix('FoxgloveError: ')
+            raise LiveViewError(f'cannot serve the live view on {host}:{port}: {reason}') from exc
+        self.host = host
+        self.port = self._server.port
+        self._last_time_ns: int | None = None
+        self._last_scene_ns: int | None = None
+        self._last_dyad_level: int | None = None
+
+    @property
+    def url(self) -> str:
+        """The address to open in the Foxglove app (Open connection, Foxglove WebSocket)."""
+        return f'ws://{self.host}:{self.port}'
+
+    def publish(self, topic: str, data: bytes | bytearray | memoryview, log_time_ns: int) -> None:
+        """Serve one CDR message of a node topic; a no-op for a topic not in ``topics``.
+
+        Parameters
+        ----------
+        topic : str
+            The fully qualified topic name, as given in ``topics``.
+        data : bytes-like
+            The serialized message (CDR with its 4-byte encapsulation header).
+        log_time_ns : int
+            The node's clock when it published, ns.
+        """
+        channel = self._channels.get(topic)
+        if channel is None or self._server is None:
+            return
+        payload = data if isinstance(data, bytes) else bytes(data)
+        if topic in self._latched:
+            self._latched[topic] = (payload, log_time_ns)
+        self._tick(log_time_ns)
+        if channel.has_sinks():
+            channel.log(payload, log_time=log_time_ns)
+
+    def update(self, state: StateSI, dyad_level: int, log_time_ns: int) -> None:
+        """Serve the mechanism at one sample: the dyad numbers, and the scene at 10 Hz.
+
+        Parameters
+        ----------
+        state : StateSI
+            The solved sample in SI units.
+        dyad_level : int
+            The guiding dyad's diagnostic level (0 OK, 1 WARN, 2 ERROR, 3 STALE).
+        log_time_ns : int
+            The node's clock at the sample, ns (its stamp).
+        """
+        if self._server is None:
+            return
+        self._tick(log_time_ns)
+        if self._dyad.has_sinks():
+            self._dyad.log(self._dyad_numbers(state, dyad_level), log_time=log_time_ns)
+        last = self._last_scene_ns
+        due = (last is None or log_time_ns < last or log_time_ns - last >= SCENE_PERIOD_S * 1e9
+               or dyad_level != self._last_dyad_level)
+        if not due:
+            return
+        self._last_scene_ns = log_time_ns
+        self._last_dyad_level = dyad_level
+        positions = self._positions_m(state)
+        if self._scene.has_sinks():
+            self._scene.log(self.scene(positions, dyad_level, log_time_ns),
+                            log_time=log_time_ns)
+        if self._transforms.has_sinks():
+            self._transforms.log(self.transforms(positions, log_time_ns), log_time=log_time_ns)
+
+    def _tick(self, log_time_ns: int) -> None:
+        """Broadcast the node's clock when it moved; resend latched topics to new clients."""
+        if log_time_ns != self._last_time_ns and self._server is not None:
+            self._last_time_ns = log_time_ns
+            self._server.broadcast_time(log_time_ns)
+        fresh = self._subscriptions.take()
+        for topic in fresh:
+            last = self._latched.get(topic)
+            if last is not None:
+                self._channels[topic].log(last[0], log_time=last[1])
+            if topic in (SCENE_TOPIC, TRANSFORMS_TOPIC):
+                self._last_scene_ns = None  # a new viewer gets the scene at the next sample
+
+    def _positions_m(self, state: StateSI) -> dict[str, tuple[float, float]]:
+        where = dict(self._fixed_m)
+        for name, xy in zip(MOBILE_JOINTS, state.position_m, strict=True):
+            where[name] = (xy[0], xy[1])
+        return where
+
+    def _dyad_numbers(self, state: StateSI, dyad_level: int) -> dict[str, float | str]:
+        g = self._geometry
+        d2_mm = state.d2_m / M_PER_MM
+        return {
+            'mu_H_deg': math.degrees(state.mu_H_rad),
+            'gamma_min_deg': g.gamma_min_deg,
+            'gamma_max_deg': 180.0 - g.gamma_min_deg,
+            'd2_mm': d2_mm,
+            'stretch_margin_mm': g.GH_mm + g.HI_mm - d2_mm,
+            'fold_margin_mm': d2_mm - abs(g.GH_mm - g.HI_mm),
+            'level': level_name(dyad_level),
+        }
+
+    def scene(self, positions_m: dict[str, tuple[float, float]], dyad_level: int,
+              log_time_ns: int) -> SceneUpdate:
+        """The SceneUpdate of the mechanism at one sample.
+
+        Parameters
+        ----------
+        positions_m : dict
+            (x, y) in m of every joint of ``ALL_JOINTS``, in ``frame_id``.
+        dyad_level : int
+            The dyad's diagnostic level, which colours its links.
+        log_time_ns : int
+            The stamp of the entities, ns.
+
+        Returns
+        -------
+        SceneUpdate
+            Entities ``link/<a><b>`` (one per link) and ``joint/<P>`` (one per joint).
+        """
+        stamp = _timestamp(log_time_ns)
+        frame = self.frame_id
+        dyad_rgba = DYAD_LEVEL_COLORS[min(max(dyad_level, 0), len(DYAD_LEVEL_COLORS) - 1)]
+        entities = []
+        for link in LINKS:
+            rgba = dyad_rgba if link.group == 'dyad' else GROUP_COLORS[link.group]
+            ends = [Point3(x=positions_m[name][0], y=positions_m[name][1], z=0.0)
+                    for name in (link.a, link.b)]
+            metadata = [KeyValuePair(key='group', value=link.group)]
+            if link.group == 'dyad':
+                metadata.append(KeyValuePair(key='level', value=level_name(dyad_level)))
+            entities.append(SceneEntity(
+                timestamp=stamp, frame_id=frame, id=f'link/{link.a}{link.b}', frame_locked=True,
+                metadata=metadata,
+                lines=[LinePrimitive(type=LinePrimitiveLineType.LineList,
+                                     thickness=LINK_THICKNESS_M, points=ends,
+                                     color=_color(rgba))]))
+        for name, (x, y) in positions_m.items():
+            fixed = name in self._fixed_m
+            entities.append(SceneEntity(
+                timestamp=stamp, frame_id=frame, id=f'joint/{name}', frame_locked=True,
+                metadata=[KeyValuePair(key='kind', value='fixed' if fixed else 'mobile')],
+                spheres=[SpherePrimitive(
+                    pose=Pose(position=Vector3(x=x, y=y, z=0.0),
+                              orientation=Quaternion(w=1.0)),
+                    size=Vector3(x=JOINT_DIAMETER_M, y=JOINT_DIAMETER_M, z=JOINT_DIAMETER_M),
+                    color=_color(FIXED_JOINT_COLOR if fixed else MOBILE_JOINT_COLOR))],
+                texts=[TextPrimitive(
+                    pose=Pose(position=Vector3(x=x, y=y, z=LABEL_HEIGHT_M),
+                              orientation=Quaternion(w=1.0)),
+                    billboard=True, font_size=LABEL_FONT_PX, scale_invariant=True,
+                    color=_color(LABEL_COLOR), text=name)]))
+        return SceneUpdate(entities=entities)
+
+    def transforms(self, positions_m: dict[str, tuple[float, float]],
+                   log_time_ns: int) -> FrameTransforms:
+        """A frame ``<frame_id>/<P>`` at every mobile joint P, child of ``frame_id``."""
+        stamp = _timestamp(log_time_ns)
+        return FrameTransforms(transforms=[
+            FrameTransform(timestamp=stamp, parent_frame_id=self.frame_id,
+                           child_frame_id=f'{self.frame_id}/{name}',
+                           translation=Vector3(x=positions_m[name][0], y=positions_m[name][1],
+                                               z=0.0),
+                           rotation=Quaternion(w=1.0))
+            for name in MOBILE_JOINTS])
+
+    def close(self) -> None:
+        """Stop the server; later calls are no-ops."""
+        server, self._server = self._server, None
+        if server is not None:
+            server.stop()
