@@ -6,6 +6,8 @@ its kinds: the model's (:class:`ConfigError`, :class:`AssemblyError`), the bag's
 (:class:`BagError` and its kinds), the offline tools' and the command line's.
 """
 
+import enum
+
 
 class GearKinematicsError(Exception):
     """Base of every error this package raises on purpose."""
@@ -54,6 +56,13 @@ class InputMessageError(GearKinematicsError):
     """An input message the node cannot take (malformed CDR, a joint missing, bad lengths)."""
 
 
+class Loop(enum.Enum):
+    """The loop closure that failed; each value is the reason as people read it."""
+
+    ABC = 'triangle ABC does not close (actuator length out of reach of BC)'
+    DYAD = 'guiding dyad GH-HI cannot close on I (d2 out of [|g - h|, g + h])'
+
+
 class AssemblyError(GearKinematicsError, ValueError):
     """An actuator length at which the linkage cannot assemble.
 
@@ -64,14 +73,18 @@ class AssemblyError(GearKinematicsError, ValueError):
     s_mm : float
         The actuator length at that station, in mm.
     reason : str
-        Which loop failed to close.
+        Which loop failed to close, or which input or result is not finite.
+    loop : Loop or None
+        The loop that failed to close (given as ``reason``); None for a non-finite input or
+        an overflow.
     """
 
-    def __init__(self, station: int, s_mm: float, reason: str) -> None:
+    def __init__(self, station: int, s_mm: float, reason: str | Loop) -> None:
         self.station = station
         self.s_mm = s_mm
-        self.reason = reason
-        super().__init__(f'station {station}: s_mm={s_mm!r}: {reason}')
+        self.loop = reason if isinstance(reason, Loop) else None
+        self.reason = reason.value if isinstance(reason, Loop) else reason
+        super().__init__(f'station {station}: s_mm={s_mm!r}: {self.reason}')
 
 
 def one_line(exc: BaseException) -> str:
