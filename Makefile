@@ -6,7 +6,15 @@ STAMP := $(VENV)/.installed
 
 .PHONY: setup run test lint bench clean
 
-setup: $(STAMP)
+JS_DIR := test/js
+JS_STAMP := $(JS_DIR)/node_modules/.package-lock.json
+
+setup: $(STAMP) $(JS_STAMP)
+
+# The live-view test's Foxglove client (Node.js 20 and npm): the exact versions of the lock.
+$(JS_STAMP): $(JS_DIR)/package.json $(JS_DIR)/package-lock.json
+	cd $(JS_DIR) && npm ci --no-audit --no-fund
+	touch $(JS_STAMP)
 
 $(STAMP): requirements.txt setup.py package.xml
 	test -x $(PY) || $(PYTHON_311) -m venv $(VENV)
