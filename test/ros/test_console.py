@@ -1,0 +1,196 @@
+"""The terminal status line (issue 12): its content, and when the node prints it.
+
+The node tests run `python -m gear_kinematics.ros.node` with its stdout on a pseudo-terminal
+(the `pty` module) and on a pipe: the line appears on the terminal only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+import io
+import os
+import pty
+import re
+import select
+import subprocess
+import sys
+import threading
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+import pytest
+from ros_harness import probe, REPO
+
+import gear_kinematics as gk
+from gear_kinematics.ros import diagnostics as health
+from gear_kinematics.ros.console import StatusLine
+
+GEOMETRY = gk.load_geometry()
+DEADLINE_S = 60.0
+# The node's line: mode, rate, s, gear position, mu_H, dyad and input levels, recording.
+LINE = re.compile(r'gear_kinematics: (generate|subscribe) \| (publish|input) [0-9.]+ Hz \| '
+                  r's ([0-9.]+|--) mm \| (DOWN|IN_TRANSIT|UP|FAULT|--) \| '
+                  r'mu_H ([0-9.]+|--) deg \| dyad (OK|WARN|ERROR|STALE|--) \| '
+                  r'input (OK|WARN|ERROR|STALE|--) \| (not recording|recorded [0-9]+ msgs)')
+
+
+class _Lines(io.StringIO):
+    """A stream that says when a line was written."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.written = threading.Event()
+
+    def write(self, text: str) -> int:
+        n = super().write(text)
+        self.written.set()
+        return n
+
+
+def test_line_shows_every_field():
+    """Rate from the samples over the window; s, mu_H, gear position, levels and the count."""
+    status = StatusLine(mode='generate', stream=io.StringIO(), period_s=3600.0)
+    try:
+        status.line(now_s=100.0)
+        for _ in range(250):
+            status.sample(512.3456, 71.25)
+        g = GEOMETRY
+        status.set_status(health.input_status(g, 512.3456))
+        status.set_status(health.dyad_status(g, 300.0, 71.25))
+        status.set_status(health.Status(health.RECORDER, health.OK, 'recording',
+                                        (('path', '/x'), ('messages_written', '1234'),
+                                         ('messages_dropped', '0'))))
+        line = status.line(now_s=102.5)
+    finally:
+        status.close()
+    assert line == ('gear_kinematics: generate | publish 100.0 Hz | s 512.346 mm | IN_TRANSIT '
+                    '| mu_H 71.2 deg | dyad OK | input OK | recorded 1234 msgs')
+    assert LINE.fullmatch(line)
+
+
+def test_line_before_any_sample_and_stale_input():
+    """Subscribe mode with no input yet: input rate 0, STALE, gear position FAULT."""
+    status = StatusLine(mode='subscribe', stream=io.StringIO(), period_s=3600.0)
+    try:
+        status.set_status(health.stale_input_status(GEOMETRY, None, 0.5))
+        line = status.line()
+    finally:
+        status.close()
+    assert line == ('gear_kinematics: subscribe | input 0.0 Hz | s -- mm | FAULT | mu_H -- deg '
+                    '| dyad -- | input STALE | not recording')
+
+
+def test_prints_on_its_own_thread_until_closed():
+    """The thread writes whole lines to the stream; after close() it writes no more."""
+    stream = _Lines()
+    status = StatusLine(mode='generate', stream=stream, period_s=0.01)
+    status.sample(443.593, 163.9)  # Section 3.4: mu_H at t = 0
+    assert stream.written.wait(DEADLINE_S)
+    status.close()
+    text = stream.getvalue()
+    status_lines = text.splitlines()
+    assert text.endswith('\n') and status_lines
+    assert all(LINE.fullmatch(line) for line in status_lines), text
+    assert 's 443.593 mm' in status_lines[-1] and 'mu_H 163.9 deg' in status_lines[-1]
+    assert stream.getvalue() == text
+
+
+def _node_args(*params: str) -> list[str]:
+    args = [sys.executable, '-m', 'gear_kinematics.ros.node', '--ros-args']
+    for param in params:
+        args += ['-p', param]
+    return args
+
+
+def _read_until(fd: int, pattern: re.Pattern[str], timeout_s: float) -> str:
+    """Read a file descriptor until ``pattern`` shows up in what was read (or the deadline)."""
+    seen = b''
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        ready, _, _ = select.select([fd], [], [], 0.1)
+        if not ready:
+            continue
+        try:
+            chunk = os.read(fd, 4096)
+        except OSError:  # the pty closes with EIO when the child exits
+            break
+        if not chunk:
+            break
+        seen += chunk
+        if pattern.search(seen.decode(errors='replace')):
+            break
+    return seen.decode(errors='replace')
+
+
+def _diagnostics_span(p: Any, seconds: float) -> Callable[[], bool]:
+    """Whether the node's /diagnostics (1 Hz) received so far span ``seconds`` of its clock."""
+    received = p.subscribe(DiagnosticArray, '/diagnostics')
+
+    def spanned() -> bool:
+        stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, m in received]
+        return len(stamps) >= 2 and max(stamps) - min(stamps) >= seconds
+    return spanned
+
+
+def test_node_prints_status_on_a_terminal(tmp_path):
+    """On a pseudo-terminal the node prints a status line about once a second (the default).
+
+    It waits for a line with a non-zero recorded count (the recorder reports at 1 Hz), then
+    for a second line.
+    """
+    controller, terminal = pty.openpty()
+    node = subprocess.Popen(_node_args('hold_s:=0.2', f'record_path:={tmp_path / "rec"}'),
+                            cwd=REPO, stdout=terminal, stderr=subprocess.PIPE,
+                            stdin=subprocess.DEVNULL)
+    os.close(terminal)
+    try:
+        text = _read_until(controller, re.compile(r'recorded [1-9][0-9]* msgs'), DEADLINE_S)
+        text += _read_until(controller, LINE, DEADLINE_S)
+    finally:
+        node.terminate()
+        _, err = node.communicate(timeout=30)
+        os.close(controller)
+    assert node.returncode == 0, err.decode()
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    assert len(lines) >= 2, text
+    assert all(LINE.fullmatch(line) for line in lines), lines
+    assert lines[-1].startswith('gear_kinematics: generate | publish ')
+    assert re.search(r'recorded [1-9][0-9]* msgs', text)
+    assert LINE.search(err.decode()) is None  # the line goes to stdout, the log to stderr
+
+
+@pytest.mark.parametrize('stdout_kind, params', [
+    ('pipe', ()),                                    # default: off, stdout is not a TTY
+    ('pty', ('console_status:=false',)),             # switched off on a terminal
+])
+def test_node_quiet_without_terminal_or_when_off(tmp_path, stdout_kind, params):
+    """No status line, only the log, on a pipe or with console_status:=false.
+
+    The node runs until its 1 Hz diagnostics span 2.5 s of its clock, longer than two status
+    periods, so a status line would have been printed by then.
+    """
+    with probe() as p:
+        spanned = _diagnostics_span(p, 2.5)
+        if stdout_kind == 'pty':
+            controller, terminal = pty.openpty()
+            stdout: Any = terminal
+        else:
+            stdout = subprocess.PIPE
+        node = subprocess.Popen(_node_args('hold_s:=0.2', *params), cwd=REPO, stdout=stdout,
+                                stderr=subprocess.PIPE, stdin=subprocess.DEVNULL)
+        if stdout_kind == 'pty':
+            os.close(terminal)
+        try:
+            assert p.spin_until(spanned, DEADLINE_S)
+        finally:
+            node.terminate()
+            out, err = node.communicate(timeout=30)
+    if stdout_kind == 'pty':
+        out = _read_until(controller, LINE, 0.5).encode()
+        os.close(controller)
+    assert node.returncode == 0, err.decode()
+    assert out.strip() == b'', out
+    log = err.decode()
+    assert 'generate mode, geometry' in log  # its log is there
+    assert LINE.search(log) is None
