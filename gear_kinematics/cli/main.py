@@ -148,7 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_analyze_parser(sub, config_help)
     from gear_kinematics.bag.bagfile import add_recover_parser
     add_recover_parser(sub)
-    from gear_kinematics.rig.runner import add_rig_parser
+    from gear_kinematics.cli.rig import add_rig_parser
     add_rig_parser(sub, config_help)
     return parser
 

@@ -1,23 +1,25 @@
 """`gear-kinematics rig`: the node end to end in a mock test rig.
 
-It starts the node (subscribe mode, recording) as its own process, and in this process a
+It starts the node (subscribe mode, recording) as its own process and, in this process, a
 mock actuator that publishes actuator/length as an LVDT would (rate, Gaussian noise,
 dropouts) over a retract-then-extend cycle, and a monitor that checks what the node answers.
 When the cycle is over it stops the node, analyses the recording, and passes only if every
-check held. The rig runs on its own DDS domain (random unless ROS_DOMAIN_ID is set with
---keep-domain) so that it neither disturbs nor hears another ROS graph.
+check held.
+
+The latency is the node's, not the rig's: it runs from the middleware's ``source_timestamp``
+of each actuator/length sample (set when the rig's writer wrote it) to the middleware's
+``received_timestamp`` of its joint_states answer (set when the rig's reader got it), so
+neither the monitor's executor nor its Python work enters it (see :mod:`.monitor`); the
+sensor is paced in its own thread (:mod:`.mock_actuator`).
 """
 
 from __future__ import annotations
 
-import argparse
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 import datetime
-import json
 import math
-import os
 from pathlib import Path
-import random
 import signal
 import subprocess
 import sys
@@ -25,17 +27,26 @@ import tempfile
 import time
 from typing import Any
 
-from gear_kinematics.cli.argtypes import bounded
 from gear_kinematics.errors import GearKinematicsError
 from gear_kinematics.model.actuator import StrokeLaw
 from gear_kinematics.model.config import default_config_path, load_geometry
 from gear_kinematics.model.geometry import Geometry
+from gear_kinematics.rig.mock_actuator import MockActuator, plan_samples, SamplePlan
+from gear_kinematics.rig.monitor import Decoded, Monitor
 from gear_kinematics.ros import diagnostics as health
 from gear_kinematics.wire import topics
-from gear_kinematics.wire.si import M_PER_MM
 
 NODE_PREFIX = 'gear_kinematics: '
 FAULT = health.FAULT
+DEFAULT_MAX_LATENCY_MS = 20.0
+LATENCY_METHOD = ('actuator/length source_timestamp to joint_states received_timestamp, '
+                  'both set by the middleware (system clock)')
+START_TIMEOUT_S = 60.0       # node start-up and discovery, generous for a slow machine
+ANSWER_PATIENCE_S = 10.0     # after the last sample: give up when no answer came for this long
+STOP_TIMEOUT_S = 60.0        # SIGINT to exit, the recording finished
+STALE_MARGIN_S = 0.5         # after a gap ends, how long its STALE may take to arrive
+_NS_PER_S = 1_000_000_000
+_NS_PER_MS = 1_000_000
 
 
 class RigError(GearKinematicsError):
@@ -53,7 +64,7 @@ class RigOptions:
     dropout_s: float = 0.8               # length of a dropout, longer than the input timeout
     hold_s: float = 1.0
     input_timeout_s: float = 0.5
-    max_latency_ms: float = 20.0         # p99 bound of the latency check
+    max_latency_ms: float = DEFAULT_MAX_LATENCY_MS   # p99 bound of the latency check
     record: str | None = None
     config: str | None = None
     seed: int | None = None
@@ -89,7 +100,22 @@ class RigReport:
                 'analysis': self.analysis}
 
 
-def expected_indications(geometry: Geometry, law: StrokeLaw, times_s: list[float]
+@dataclass
+class _Run:
+    """What one run left behind for the judge."""
+
+    plan: SamplePlan
+    echoes: list[Decoded]          # the rig's own actuator/length samples, as sent
+    answers: list[Decoded]         # joint_states
+    cartesian: list[Decoded]       # mechanism/joints
+    positions: list[Decoded]       # gear/position
+    diagnostics: list[Decoded]
+    send_lag_s: list[float]
+    node_code: int
+    node_log: str
+
+
+def expected_indications(geometry: Geometry, law: StrokeLaw, times_s: Sequence[float]
                          ) -> list[str]:
     """The DOWN / IN_TRANSIT / UP sequence of the noise-free law at the samples delivered.
 
@@ -113,216 +139,245 @@ def _collapse(values: list[str]) -> list[str]:
     return out
 
 
-def _percentile(values: list[float], q: float) -> float:
+def percentile(values: Sequence[float], q: float) -> float:
+    """The ``q`` quantile (0 to 1) of ``values``, nearest rank, as bench_node.py takes it."""
     ordered = sorted(values)
     return ordered[min(len(ordered) - 1, int(round(q * (len(ordered) - 1))))]
 
 
 def run_rig(options: RigOptions) -> RigReport:
     """Run the rig and return its report (see the module docstring)."""
-    from diagnostic_msgs.msg import DiagnosticArray
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64, String
-    from trajectory_msgs.msg import MultiDOFJointTrajectory
-
     geometry = load_geometry(options.config)
     law = StrokeLaw(geometry, options.hold_s, loop=True)
     # One cycle (hold, retract, hold, extend) ending halfway through the next hold at s0.
     duration_s = options.duration_s if options.duration_s is not None else (
         law.period_s + 0.5 * max(options.hold_s, 0.4))
-    rng = random.Random(options.seed)
+    plan = plan_samples(law, duration_s=duration_s, rate_hz=options.rate_hz,
+                        noise_mm=options.noise_mm, dropout=options.dropout,
+                        dropout_s=options.dropout_s, seed=options.seed)
     record_dir = Path(options.record) if options.record else Path('recordings') / (
         'rig-' + datetime.datetime.now().strftime('%Y%m%d-%H%M%S'))
     report = RigReport(options={**options.__dict__, 'duration_s': duration_s,
                                 'record': str(record_dir)})
+    run = _run(options, plan, record_dir)
+    _judge(report, geometry, law, options, run, record_dir)
+    return report
+
+
+def _run(options: RigOptions, plan: SamplePlan, record_dir: Path) -> _Run:
+    """Start the node, send the plan, collect the answers, stop the node."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.utilities import try_shutdown
+    from std_msgs.msg import Float64  # type: ignore[import-untyped]
 
     context = Context()
     rclpy.init(context=context)
     rig = Node('gear_rig', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(rig)
-    reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    sent: list[tuple[float, float, float]] = []          # (send time, law time, s_m)
-    dropouts: list[tuple[float, float]] = []              # send-clock intervals without input
-    answers: list[tuple[float, Any]] = []
-    cartesian: list[Any] = []
-    positions: list[tuple[float, str]] = []
-    diagnostics: list[tuple[float, dict[str, int]]] = []
-    pub = rig.create_publisher(Float64, topics.INPUT, reliable)
-    rig.create_subscription(JointState, topics.JOINT_STATES,
-                            lambda m: answers.append((time.monotonic(), m)), reliable)
-    rig.create_subscription(MultiDOFJointTrajectory, topics.JOINTS, cartesian.append,
-                            reliable)
-    rig.create_subscription(String, topics.GEAR_POSITION,
-                            lambda m: positions.append((time.monotonic(), m.data)), latched)
-
-    def on_diagnostics(msg: Any) -> None:
-        levels = {s.name[len(NODE_PREFIX):]: s.level[0] if isinstance(s.level, bytes)
-                  else int(s.level) for s in msg.status if s.name.startswith(NODE_PREFIX)}
-        diagnostics.append((time.monotonic(), levels))
-
-    rig.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, 100)
-
+    reliable = QoSProfile(  # type: ignore[no-untyped-call]
+        depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    publisher = rig.create_publisher(Float64, topics.INPUT, reliable)
+    monitor = Monitor(rig)
+    actuator = MockActuator(publisher, plan.samples)
     command = [sys.executable, '-m', 'gear_kinematics.ros.node', '--ros-args',
                '-p', 'mode:=subscribe', '-p', f'record_path:={record_dir}',
                '-p', f'input_timeout_s:={float(options.input_timeout_s)}',
                '-p', f'config:={options.config or default_config_path()}']
     log = tempfile.TemporaryFile()
     node = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
+    monitor.start()
     try:
-        deadline = time.monotonic() + 30.0
-        while pub.get_subscription_count() == 0 or rig.count_publishers(topics.JOINT_STATES) == 0:
-            executor.spin_once(timeout_sec=0.05)
-            if node.poll() is not None or time.monotonic() > deadline:
-                log.seek(0)
-                raise RigError('the node did not start: '
-                               + log.read().decode(errors='replace').strip()[-500:])
-        time.sleep(0.3)
-        executor.spin_once(timeout_sec=0.05)
-
-        period = 1.0 / options.rate_hz
-        start = time.monotonic()
-        next_at = start
-        dropout_until = -1.0
-        while True:
-            now = time.monotonic()
-            t_law = now - start
-            if t_law > duration_s:
-                break
-            if now >= next_at:
-                next_at += period
-                if now >= dropout_until and options.dropout > 0.0 \
-                        and rng.random() < options.dropout:
-                    dropout_until = now + options.dropout_s
-                    dropouts.append((now, dropout_until))
-                if now >= dropout_until:
-                    s_mm = law.sample(t_law).s_mm + rng.gauss(0.0, options.noise_mm)
-                    s_m = s_mm * M_PER_MM
-                    sent.append((time.monotonic(), t_law, s_m))
-                    pub.publish(Float64(data=s_m))
-            executor.spin_once(timeout_sec=max(0.0, min(next_at - time.monotonic(), 0.01)))
-        end = time.monotonic() + 1.0
-        while time.monotonic() < end and len(answers) < len(sent):
-            executor.spin_once(timeout_sec=0.01)
+        _wait_until_connected(monitor, publisher, node, log)
+        actuator.start()
+        actuator.join()
+        _wait_for_answers(monitor, len(plan.samples), node)
     finally:
         if node.poll() is None:
             node.send_signal(signal.SIGINT)
         try:
-            node_code = node.wait(timeout=10)
+            node_code = node.wait(timeout=STOP_TIMEOUT_S)
         except subprocess.TimeoutExpired:
             node.kill()
             node_code = node.wait()
-        executor.shutdown()
-        rig.destroy_node()
-        rclpy.try_shutdown(context=context)
+        monitor.stop()
+        rig.destroy_node()  # type: ignore[no-untyped-call]
+        try_shutdown(context=context)
     log.seek(0)
-    node_log = log.read().decode(errors='replace')
-    _judge(report, geometry, law, options, duration_s, sent, dropouts, answers, cartesian,
-           positions, diagnostics, node_code, node_log, record_dir)
-    return report
+    return _Run(plan, monitor.decoded(topics.INPUT), monitor.decoded(topics.JOINT_STATES),
+                monitor.decoded(topics.JOINTS), monitor.decoded(topics.GEAR_POSITION),
+                monitor.decoded(topics.DIAGNOSTICS), list(actuator.lag_s), node_code,
+                log.read().decode(errors='replace'))
+
+
+def _wait_until_connected(monitor: Monitor, publisher: Any, node: subprocess.Popen[bytes],
+                          log: Any) -> None:
+    """Until every endpoint has matched and a diagnostics array arrived after that.
+
+    The array shows the node's writers have matched the monitor's readers too; the node
+    publishes one a second.
+    """
+    deadline = time.monotonic() + START_TIMEOUT_S
+    matched_at = None
+    while True:
+        if matched_at is None and monitor.matched() and publisher.get_subscription_count() >= 2:
+            matched_at = monitor.count(topics.DIAGNOSTICS)
+        if matched_at is not None and monitor.count(topics.DIAGNOSTICS) > matched_at:
+            return
+        if node.poll() is not None or time.monotonic() > deadline:
+            log.seek(0)
+            raise RigError('the node did not start: '
+                           + log.read().decode(errors='replace').strip()[-500:])
+        time.sleep(0.02)
+
+
+def _wait_for_answers(monitor: Monitor, expected: int, node: subprocess.Popen[bytes]) -> None:
+    """Until every sample has its two answers, or none came for :data:`ANSWER_PATIENCE_S`."""
+    def progress() -> tuple[int, int]:
+        return monitor.count(topics.JOINT_STATES), monitor.count(topics.JOINTS)
+
+    last, last_change = progress(), time.monotonic()
+    while min(last) < expected and node.poll() is None:
+        time.sleep(0.02)
+        now = progress()
+        if now != last:
+            last, last_change = now, time.monotonic()
+        elif time.monotonic() - last_change > ANSWER_PATIENCE_S:
+            return
+
+
+def _levels(msg: Any) -> dict[str, int]:
+    return {s.name[len(NODE_PREFIX):]: s.level[0] if isinstance(s.level, bytes)
+            else int(s.level) for s in msg.status if s.name.startswith(NODE_PREFIX)}
 
 
 def _judge(report: RigReport, geometry: Geometry, law: StrokeLaw, options: RigOptions,
-           duration_s: float, sent: list[tuple[float, float, float]],
-           dropouts: list[tuple[float, float]], answers: list[tuple[float, Any]],
-           cartesian: list[Any], positions: list[tuple[float, str]],
-           diagnostics: list[tuple[float, dict[str, int]]], node_code: int, node_log: str,
-           record_dir: Path) -> None:
+           run: _Run, record_dir: Path) -> None:
     checks = report.checks
+    samples = run.plan.samples
 
     # The indication sequence, FAULTs (dropouts, start-up) aside.
-    seen = _collapse([p for _, p in positions])
-    expected = expected_indications(geometry, law, [t_law for _, t_law, _ in sent])
+    seen = _collapse([d.msg.data for d in run.positions])
+    expected = expected_indications(geometry, law, [s.t_law_s for s in samples])
     full_cycle = ['DOWN', 'IN_TRANSIT', 'UP', 'IN_TRANSIT', 'DOWN']
     report.stats['full_cycle_seen'] = seen[:5] == full_cycle
     checks.append(Check('indication_sequence', seen == expected,
                         f'{" -> ".join(seen)} (expected {" -> ".join(expected)})'))
 
     # No non-finite value anywhere in the outputs.
-    bad = sum(1 for _, m in answers
-              if not all(map(math.isfinite, list(m.position) + list(m.velocity))))
-    for m in cartesian:
-        point = m.points[0]
+    bad = sum(1 for d in run.answers
+              if not all(map(math.isfinite, list(d.msg.position) + list(d.msg.velocity))))
+    for d in run.cartesian:
+        point = d.msg.points[0]
         for group in (point.transforms, point.velocities, point.accelerations):
             for item in group:
                 vector = item.translation if hasattr(item, 'translation') else item.linear
                 if not (math.isfinite(vector.x) and math.isfinite(vector.y)):
                     bad += 1
     checks.append(Check('all_finite', bad == 0,
-                        f'{len(answers)} joint_states, {len(cartesian)} mechanism/joints, '
-                        f'{bad} non-finite'))
+                        f'{len(run.answers)} joint_states, {len(run.cartesian)} '
+                        f'mechanism/joints, {bad} non-finite'))
 
-    # joint_states answers every valid sample, in order, at the sample's length.
-    matched = sum(1 for (_, _, s_m), (_, m) in zip(sent, answers, strict=False)
-                  if abs(m.position[0] - s_m) <= 1e-12)
-    answered = len(answers) == len(sent) == matched
+    # joint_states answers every sample, in order, at the sample's length.
+    def same(d: Decoded, s_m: float) -> bool:
+        return bool(abs(d.msg.position[0] - s_m) <= 1e-12)
+
+    matched = sum(1 for s, d in zip(samples, run.answers, strict=False) if same(d, s.s_m))
+    answered = len(run.answers) == len(samples) == matched
     checks.append(Check('every_sample_answered', answered,
-                        f'{len(sent)} samples sent, {len(answers)} answered, '
+                        f'{len(samples)} samples sent, {len(run.answers)} answered, '
                         f'{matched} matching in order'))
 
-    # Latency from publish to receipt, on this process's monotonic clock.
-    latencies = [(recv - sent_at) * 1e3 for (sent_at, _, _), (recv, _) in
-                 zip(sent, answers, strict=False)]
-    if latencies:
-        p50, p99, worst = (_percentile(latencies, 0.5), _percentile(latencies, 0.99),
-                           max(latencies))
-        checks.append(Check('latency', p99 <= options.max_latency_ms,
-                            f'p50 {p50:.2f} ms, p99 {p99:.2f} ms, max {worst:.2f} ms '
-                            f'(bound: p99 <= {options.max_latency_ms:g} ms)'))
-        report.stats.update(latency_p50_ms=p50, latency_p99_ms=p99, latency_max_ms=worst)
-    else:
-        checks.append(Check('latency', False, 'no answer received'))
+    _judge_latency(report, options, run)
 
-    # Diagnostics: WARN near wheel-down (mu_H > 180 - gamma_min), STALE in long dropouts.
-    def levels(name: str, t0: float, t1: float) -> set[int]:
+    # Diagnostics: WARN near wheel-down (mu_H > 180 - gamma_min), STALE in long input gaps.
+    diagnostics = [(d.received.received_ns, _levels(d.msg)) for d in run.diagnostics]
+
+    def levels(name: str, t0_ns: float, t1_ns: float) -> set[int]:
         """The levels of status ``name`` in effect at some time in [t0, t1]."""
         carrying = [(t, lv[name]) for t, lv in diagnostics if name in lv]
-        before = [level for t, level in carrying if t < t0]
-        return set(before[-1:]) | {level for t, level in carrying if t0 <= t <= t1}
+        before = [level for t, level in carrying if t < t0_ns]
+        return set(before[-1:]) | {level for t, level in carrying if t0_ns <= t <= t1_ns}
 
     warn_seen = health.WARN in levels(health.DYAD, -math.inf, math.inf)
     checks.append(Check('dyad_warn_near_wheel_down', warn_seen,
                         'guiding dyad WARN seen' if warn_seen else 'no guiding dyad WARN'))
-    run_end = sent[-1][0] if sent else math.inf
-    clipped = [(a, min(b, run_end)) for a, b in dropouts]    # the last may outlast the run
-    long_dropouts = [(a, b) for a, b in clipped if b - a > options.input_timeout_s + 0.1]
-    stale_in = [health.STALE in levels(health.INPUT, a + options.input_timeout_s, b + 0.3)
-                for a, b in long_dropouts]
+    # The gaps the node saw: between consecutive samples as written (dropouts, or a stall).
+    sent_ns = [d.received.source_ns for d in run.echoes]
+    timeout_ns = options.input_timeout_s * _NS_PER_S
+    gaps = [(a, b) for a, b in zip(sent_ns, sent_ns[1:], strict=False)
+            if b - a > timeout_ns + 0.1 * _NS_PER_S]
+    stale_in = [health.STALE in levels(health.INPUT, a + timeout_ns,
+                                       b + STALE_MARGIN_S * _NS_PER_S) for a, b in gaps]
     checks.append(Check('stale_during_dropouts', all(stale_in),
-                        f'{sum(stale_in)} of {len(long_dropouts)} dropouts longer than '
-                        f'input_timeout_s showed STALE ({len(dropouts)} dropouts in all)'))
+                        f'{sum(stale_in)} of {len(gaps)} input gaps longer than '
+                        f'input_timeout_s showed STALE ({len(run.plan.dropouts_s)} dropouts '
+                        f'in all)'))
 
-    checks.append(Check('node_exit', node_code == 0 and 'Traceback' not in node_log,
-                        f'node exit status {node_code}'))
-    report.stats.update(samples_sent=len(sent), joint_states=len(answers),
-                        dropouts=len(dropouts), gear_positions=[p for _, p in positions])
+    checks.append(Check('node_exit', run.node_code == 0 and 'Traceback' not in run.node_log,
+                        f'node exit status {run.node_code}'))
+    report.stats.update(samples_sent=len(samples), joint_states=len(run.answers),
+                        dropouts=len(run.plan.dropouts_s), input_gaps=len(gaps),
+                        gear_positions=[d.msg.data for d in run.positions])
+    _judge_recording(report, geometry, len(samples), record_dir)
 
-    # The recording, read back offline.
+
+def _judge_latency(report: RigReport, options: RigOptions, run: _Run) -> None:
+    """Latency per sample from the middleware's stamps; its p99 against the bound."""
+    bound = options.max_latency_ms
+    pairs = [(echo, answer) for sample, echo, answer
+             in zip(run.plan.samples, run.echoes, run.answers, strict=False)
+             if echo.msg.data == sample.s_m and abs(answer.msg.position[0] - sample.s_m) <= 1e-12]
+    latency_ms = [(a.received.received_ns - e.received.source_ns) / _NS_PER_MS
+                  for e, a in pairs]
+    node_ms = [(a.received.source_ns - e.received.source_ns) / _NS_PER_MS for e, a in pairs]
+    dispatch_ms = [(d.received.dispatched_ns - d.received.received_ns) / _NS_PER_MS
+                   for d in run.answers]
+    stats: dict[str, Any] = {'latency_method': LATENCY_METHOD, 'latency_bound_p99_ms': bound,
+                             'latency_samples': len(latency_ms)}
+    if not latency_ms:
+        report.stats.update(stats, latency_p50_ms=None, latency_p99_ms=None,
+                            latency_max_ms=None)
+        report.checks.append(Check('latency', False, 'no answer matched a sample sent'))
+        return
+    p50, p99, worst = (percentile(latency_ms, 0.5), percentile(latency_ms, 0.99),
+                       max(latency_ms))
+    # For the reader, beside the latency: the node's part (input written to answer written),
+    # the monitor's own dispatch delay (what an in-callback stamp would have added) and how
+    # late the sensor thread sent its samples against the plan.
+    stats.update(latency_p50_ms=p50, latency_p99_ms=p99, latency_max_ms=worst,
+                 node_publish_p99_ms=percentile(node_ms, 0.99),
+                 monitor_dispatch_p99_ms=percentile(dispatch_ms, 0.99),
+                 send_lag_p99_ms=percentile(run.send_lag_s, 0.99) * 1e3)
+    report.stats.update(stats)
+    report.checks.append(Check(
+        'latency', p99 <= bound,
+        f'p50 {p50:.2f} ms, p99 {p99:.2f} ms, max {worst:.2f} ms over {len(latency_ms)} '
+        f"samples (bound: p99 <= {bound:g} ms; middleware stamps, the monitor's own "
+        f'dispatch, p99 {stats["monitor_dispatch_p99_ms"]:.2f} ms, excluded)'))
+
+
+def _judge_recording(report: RigReport, geometry: Geometry, sent: int, record_dir: Path
+                     ) -> None:
+    """The recording, read back offline."""
     from gear_kinematics.offline.analyze import analyze
     try:
         analysis = analyze(record_dir, geometry)
     except GearKinematicsError as exc:
-        checks.append(Check('recording_analyzed', False, str(exc)))
+        report.checks.append(Check('recording_analyzed', False, str(exc)))
         return
-    summary = analysis.json_dict()
-    report.analysis = summary
+    report.analysis = analysis.json_dict()
     deviations = [d.max_abs_error for group in (analysis.joint_states_deviation,
                                                 analysis.joints_deviation)
                   for d in group.values() if d.max_abs_error is not None]
     worst_dev = max(deviations, default=math.inf)
     recorded_inputs = analysis.messages_per_topic.get('/' + topics.INPUT, 0)
-    checks.append(Check('recording_analyzed',
-                        analysis.complete and worst_dev < 1e-9 and recorded_inputs == len(sent),
-                        f'{sum(analysis.messages_per_topic.values())} messages, '
-                        f'{recorded_inputs} inputs recorded, largest deviation from the model '
-                        f'{worst_dev:.3g} (m or rad)'))
+    report.checks.append(Check(
+        'recording_analyzed',
+        analysis.complete and worst_dev < 1e-9 and recorded_inputs == sent,
+        f'{sum(analysis.messages_per_topic.values())} messages, {recorded_inputs} inputs '
+        f'recorded, largest deviation from the model {worst_dev:.3g} (m or rad)'))
 
 
 def format_report(report: RigReport) -> str:
@@ -341,55 +396,3 @@ def format_report(report: RigReport) -> str:
                      f'{a.get("dyad_warn_s") or 0:.2f} s, ERROR {a.get("dyad_error_s") or 0:.2f}'
                      f' s; input STALE {a.get("input_stale_s") or 0:.2f} s')
     return '\n'.join(lines)
-
-
-_POSITIVE = bounded(float, low=0.0, low_open=True)
-_NON_NEGATIVE = bounded(float, low=0.0)
-_PROBABILITY = bounded(float, low=0.0, high=1.0, high_open=True, what='a probability')
-
-
-def add_rig_parser(sub: Any, config_help: str) -> None:
-    """Register `gear-kinematics rig`."""
-    rig = sub.add_parser('rig', help='run the node end to end with a mock actuator and monitor',
-                         description=__doc__.splitlines()[0] + ' Exit 0 only if every check '
-                         'held.')
-    rig.add_argument('--duration', metavar='S', type=_POSITIVE, default=None,
-                     help='run time (default: one retract-extend cycle with its holds)')
-    rig.add_argument('--rate', metavar='HZ', type=_POSITIVE, default=100.0,
-                     help='mock sensor rate (default 100)')
-    rig.add_argument('--noise-mm', metavar='SIGMA', type=_NON_NEGATIVE, default=0.0,
-                     help='Gaussian noise on the length, mm (default 0)')
-    rig.add_argument('--dropout', metavar='P', type=_PROBABILITY, default=0.0,
-                     help='probability per sample that a dropout starts (default 0)')
-    rig.add_argument('--dropout-s', metavar='S', type=_POSITIVE, default=0.8,
-                     help='length of a dropout, s (default 0.8, beyond the 0.5 s timeout)')
-    rig.add_argument('--hold-s', metavar='S', type=_NON_NEGATIVE, default=1.0,
-                     help='hold at each end of the stroke, s (default 1)')
-    rig.add_argument('--max-latency-ms', metavar='MS', type=_POSITIVE, default=20.0,
-                     help='p99 latency bound (default 20 ms)')
-    rig.add_argument('--record', metavar='DIR',
-                     help='recording directory (default recordings/rig-<timestamp>)')
-    rig.add_argument('--config', metavar='F', help=config_help)
-    rig.add_argument('--seed', type=int, default=None, help='seed of the noise and dropouts')
-    rig.add_argument('--keep-domain', action='store_true',
-                     help='use the current ROS_DOMAIN_ID instead of a private random one')
-    rig.add_argument('--json', action='store_true', help='print the summary as JSON')
-    rig.set_defaults(func=_cmd_rig)
-
-
-def _cmd_rig(args: argparse.Namespace) -> int:
-    if not args.keep_domain:
-        os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 101))
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    if args.record and Path(args.record).exists() and any(Path(args.record).iterdir()):
-        raise RigError(f'--record {args.record}: directory exists and is not empty')
-    options = RigOptions(duration_s=args.duration, rate_hz=args.rate, noise_mm=args.noise_mm,
-                         dropout=args.dropout, dropout_s=args.dropout_s, hold_s=args.hold_s,
-                         max_latency_ms=args.max_latency_ms, record=args.record,
-                         config=args.config, seed=args.seed)
-    report = run_rig(options)
-    if args.json:
-        print(json.dumps(report.json_dict()))
-    else:
-        print(format_report(report))
-    return 0 if report.passed else 1

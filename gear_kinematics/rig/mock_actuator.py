@@ -1,0 +1,113 @@
+"""The rig's mock actuator: actuator/length as an LVDT would send it, from its own thread.
+
+The whole sample plan (law times, noisy lengths, dropouts) is drawn before the run from the
+seed, so a run's input does not depend on how fast the machine is. A thread publishes the
+plan paced by the monotonic clock, as ``bench/bench_node.py`` does: the rig's monitor never
+delays a sample, and a thread that wakes late publishes the late samples at once.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+import random
+import threading
+import time
+from typing import Any, NamedTuple
+
+from gear_kinematics.model.actuator import StrokeLaw
+from gear_kinematics.wire.si import M_PER_MM
+
+
+class PlannedSample(NamedTuple):
+    """One sample the mock sensor sends."""
+
+    t_law_s: float      # time since the start of the law, s
+    s_m: float          # the length sent, noise included, m
+
+
+class SamplePlan(NamedTuple):
+    """Every sample of a run, and the dropouts (law-time intervals, s) that removed others."""
+
+    samples: tuple[PlannedSample, ...]
+    dropouts_s: tuple[tuple[float, float], ...]
+
+
+def plan_samples(law: StrokeLaw, *, duration_s: float, rate_hz: float, noise_mm: float,
+                 dropout: float, dropout_s: float, seed: int | None) -> SamplePlan:
+    """The samples of a run at ``rate_hz`` over ``duration_s``, drawn from ``seed``.
+
+    Parameters
+    ----------
+    law : StrokeLaw
+        The noise-free stroke.
+    duration_s : float
+        Law time of the last sample, at most, s.
+    rate_hz : float
+        Sensor rate, Hz.
+    noise_mm : float
+        Standard deviation of the Gaussian noise added to each length, mm.
+    dropout : float
+        Probability per sample that a dropout starts there (that sample is the first lost).
+    dropout_s : float
+        Length of a dropout, s.
+    seed : int or None
+        Seed of the noise and the dropouts.
+
+    Returns
+    -------
+    SamplePlan
+        The samples to send, in order, and the dropout intervals.
+    """
+    rng = random.Random(seed)
+    samples: list[PlannedSample] = []
+    dropouts: list[tuple[float, float]] = []
+    dropout_until_s = -1.0
+    n = int(duration_s * rate_hz + 1e-9) + 1
+    for i in range(n):
+        t_s = i / rate_hz
+        if t_s >= dropout_until_s and dropout > 0.0 and rng.random() < dropout:
+            dropout_until_s = t_s + dropout_s
+            dropouts.append((t_s, dropout_until_s))
+        if t_s >= dropout_until_s:
+            s_mm = law.sample(t_s).s_mm + rng.gauss(0.0, noise_mm)
+            samples.append(PlannedSample(t_s, s_mm * M_PER_MM))
+    return SamplePlan(tuple(samples), tuple(dropouts))
+
+
+class MockActuator:
+    """Publishes a :class:`SamplePlan` on a Float64 publisher from its own thread.
+
+    Parameters
+    ----------
+    publisher : rclpy.publisher.Publisher
+        A ``std_msgs/msg/Float64`` publisher (publishing from a second thread is safe in
+        rclpy).
+    samples : sequence of PlannedSample
+        What to send, in order.
+    """
+
+    def __init__(self, publisher: Any, samples: Sequence[PlannedSample]) -> None:
+        from std_msgs.msg import Float64  # type: ignore[import-untyped]
+        self._publisher = publisher
+        self._messages = [Float64(data=sample.s_m) for sample in samples]
+        self._times_s = [sample.t_law_s for sample in samples]
+        self.lag_s: list[float] = []     # how late each sample went out against the plan, s
+        self._thread = threading.Thread(target=self._run, name='mock_actuator', daemon=True)
+
+    def start(self) -> None:
+        """Start publishing; the first sample goes out now (law time 0)."""
+        self._thread.start()
+
+    def join(self, timeout_s: float | None = None) -> bool:
+        """Wait for the last sample to be sent; True if it was."""
+        self._thread.join(timeout_s)
+        return not self._thread.is_alive()
+
+    def _run(self) -> None:
+        start = time.monotonic()
+        for t_s, msg in zip(self._times_s, self._messages, strict=True):
+            wait_s = start + t_s - time.monotonic()
+            if wait_s > 0.0:
+                time.sleep(wait_s)
+            self.lag_s.append(max(0.0, time.monotonic() - start - t_s))
+            self._publisher.publish(msg)
