@@ -1,6 +1,6 @@
 """Actuator inputs of the node: the generated stroke law and the rate estimator.
 
-Pure Python: the node calls both once per message.
+Pure Python, plain floats: the node calls both once per message.
 """
 
 from __future__ import annotations
@@ -64,11 +64,17 @@ class RateEstimator:
     """Estimates s_dot and s_ddot of a sampled length by a sliding least-squares quadratic.
 
     Over the samples of the last ``window_s`` (at most ``max_samples``), it fits
-    s(tau) = c0 + c1 tau + c2 tau^2 with tau the time before the newest sample and reports
-    s_dot = c1, s_ddot = 2 c2 at tau = 0. Least squares over a window averages both the
-    length noise and the jitter of the arrival times, with no lag bias for a constant-rate
-    or constant-acceleration stroke. Two samples give a straight line (s_ddot = 0); the first
-    sample, and the first after a gap longer than ``reset_after_s``, give zero rates.
+    s(t) = c0 + c1 t + c2 t^2 and reports s_dot = c1 + 2 c2 t and s_ddot = 2 c2 at the newest
+    sample. Least squares over a window averages both the length noise and the jitter of the
+    arrival times, with no lag bias for a constant-rate or constant-acceleration stroke. Two
+    samples give a straight line (s_ddot = 0); the first sample, and the first after a gap
+    longer than ``reset_after_s``, give zero rates.
+
+    The node calls :meth:`update` once per message, so its cost does not grow with the
+    window: the normal equations' sums are kept running (a sample's terms added as it enters,
+    taken away as it leaves), in times and lengths relative to a reference sample that is
+    moved up to the oldest one, and the sums recomputed, about once per ``window_s`` (which
+    also sheds the rounding the running sums gather).
     """
 
     def __init__(self, window_s: float = 0.05, max_samples: int = 64,
@@ -77,11 +83,32 @@ class RateEstimator:
             raise ValueError(f'window_s must be positive, got {window_s!r}')
         self.window_s = window_s
         self.reset_after_s = reset_after_s
-        self._samples: deque[tuple[float, float]] = deque(maxlen=max(max_samples, 3))
+        self._max_samples = max(max_samples, 3)
+        self._samples: deque[tuple[float, float]] = deque()
+        self._t0 = self._s0 = 0.0
+        self._sums = [0.0] * 7
 
     def reset(self) -> None:
         """Forget every sample: the next one starts from zero rates."""
         self._samples.clear()
+
+    def _rebase(self) -> None:
+        """Move the reference to the oldest sample and recompute the sums from the window."""
+        samples = self._samples
+        self._t0, self._s0 = t0, s0 = samples[0]
+        u1 = u2 = u3 = u4 = y0 = y1 = y2 = 0.0
+        for t_i, s_i in samples:
+            u = t_i - t0
+            uu = u * u
+            y = s_i - s0
+            u1 += u
+            u2 += uu
+            u3 += uu * u
+            u4 += uu * uu
+            y0 += y
+            y1 += y * u
+            y2 += y * uu
+        self._sums = [u1, u2, u3, u4, y0, y1, y2]
 
     def update(self, t_s: float, s_mm: float) -> ActuatorSample:
         """Add a sample taken at ``t_s`` (s) and return the estimate there."""
@@ -89,33 +116,53 @@ class RateEstimator:
         if samples and not (0.0 <= t_s - samples[-1][0] <= self.reset_after_s):
             samples.clear()  # a gap, or time running backwards (e.g. a sim-time reset)
         samples.append((t_s, s_mm))
-        while len(samples) > 3 and t_s - samples[0][0] > self.window_s:
-            samples.popleft()
-        if len(samples) < 2:
+        if len(samples) == 1:
+            self._rebase()
             return ActuatorSample(s_mm, 0.0, 0.0)
-        # Normal equations in tau = t - t_s (tau <= 0), fitting s - s_mm for conditioning.
+        t0, s0 = self._t0, self._s0
+        u1, u2, u3, u4, y0, y1, y2 = self._sums
+        u = t_s - t0
+        uu = u * u
+        y = s_mm - s0
+        u1 += u
+        u2 += uu
+        u3 += uu * u
+        u4 += uu * uu
+        y0 += y
+        y1 += y * u
+        y2 += y * uu
+        while len(samples) > 3 and t_s - samples[0][0] > self.window_s \
+                or len(samples) > self._max_samples:
+            old_t, old_s = samples.popleft()
+            u = old_t - t0
+            uu = u * u
+            y = old_s - s0
+            u1 -= u
+            u2 -= uu
+            u3 -= uu * u
+            u4 -= uu * uu
+            y0 -= y
+            y1 -= y * u
+            y2 -= y * uu
+        self._sums = [u1, u2, u3, u4, y0, y1, y2]
+        if t_s - t0 > 2.0 * self.window_s:  # the oldest sample is within window_s of t_s
+            self._rebase()
+            u1, u2, u3, u4, y0, y1, y2 = self._sums
         n = len(samples)
-        t1 = t2 = t3 = t4 = y0 = y1 = y2 = 0.0
-        for t_i, s_i in samples:
-            tau = t_i - t_s
-            tau2 = tau * tau
-            s_i -= s_mm
-            t1 += tau
-            t2 += tau2
-            t3 += tau2 * tau
-            t4 += tau2 * tau2
-            y0 += s_i
-            y1 += s_i * tau
-            y2 += s_i * tau2
+        un = t_s - self._t0
         if n >= 3:
-            det = n * (t2 * t4 - t3 * t3) - t1 * (t1 * t4 - t3 * t2) + t2 * (t1 * t3 - t2 * t2)
-            if det > 1e-9 * n * t2 * t4:  # else fewer than three distinct instants
-                c1 = (n * (y1 * t4 - t3 * y2) - y0 * (t1 * t4 - t3 * t2)
-                      + t2 * (t1 * y2 - y1 * t2)) / det
-                c2 = (n * (t2 * y2 - y1 * t3) - t1 * (t1 * y2 - y1 * t2)
-                      + y0 * (t1 * t3 - t2 * t2)) / det
-                return ActuatorSample(s_mm, c1, 2.0 * c2)
-        det = n * t2 - t1 * t1
-        if not det > 1e-9 * n * t2:  # every sample at one instant (e.g. paused sim time)
+            m11 = u2 * u4 - u3 * u3
+            m12 = u1 * u4 - u3 * u2
+            m13 = u1 * u3 - u2 * u2
+            det = n * m11 - u1 * m12 + u2 * m13
+            # Relative to the spread of the times about their mean, which the shift of the
+            # reference does not change: below it, fewer than three distinct instants.
+            spread2 = u2 - u1 * u1 / n
+            if det > 1e-9 * n * spread2 * spread2 * spread2:
+                c1 = (n * (y1 * u4 - u3 * y2) - y0 * m12 + u2 * (u1 * y2 - y1 * u2)) / det
+                c2 = (n * (u2 * y2 - y1 * u3) - u1 * (u1 * y2 - y1 * u2) + y0 * m13) / det
+                return ActuatorSample(s_mm, c1 + 2.0 * c2 * un, 2.0 * c2)
+        det = n * u2 - u1 * u1
+        if not det > 1e-9 * n * u2:  # every sample at one instant (e.g. paused sim time)
             return ActuatorSample(s_mm, 0.0, 0.0)
-        return ActuatorSample(s_mm, (n * y1 - t1 * y0) / det, 0.0)
+        return ActuatorSample(s_mm, (n * y1 - u1 * y0) / det, 0.0)

@@ -1,7 +1,8 @@
 """The one place where the library's mm and degrees become ROS's SI units (REP 103).
 
-Also defines the seven lower pairs the node reports in sensor_msgs/JointState. Pure Python
-and numpy: no ROS import, so the conversion is tested without a ROS graph.
+Also defines the seven lower pairs the node reports in sensor_msgs/JointState. Plain floats
+and :mod:`math` on the node's per-sample path (:func:`state_si`); no ROS import, so the
+conversion is tested without a ROS graph.
 """
 
 from __future__ import annotations
@@ -9,8 +10,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from gear_kinematics.model.kinematics import Solution
-from gear_kinematics.model.topology import JOINT_NAMES, MOBILE_JOINTS, STORAGE_ORDER
+from gear_kinematics.model.kinematics import ScalarSolution, Solution
+from gear_kinematics.model.topology import ANGLES, JOINT_NAMES, MOBILE_JOINTS, STORAGE_ORDER
 
 M_PER_MM = 1e-3
 RAD_PER_DEG = math.pi / 180.0
@@ -19,23 +20,45 @@ __all__ = ['JOINT_NAMES', 'M_PER_MM', 'RAD_PER_DEG', 'StateSI', 'lower_pairs', '
 
 # Rows of the solver's joint arrays in MOBILE_JOINTS order (B, D, E, F, H, I, J, K, L).
 _ROWS = tuple(STORAGE_ORDER.index(name) for name in MOBILE_JOINTS)
+# The five Table 2 directions the lower pairs are built from, in the solver's angle order.
+_PICKS = tuple(ANGLES.index(name) for name in ('alpha', 'beta', 'delta', 'nu', 'lambda'))
+
+
+def _pairs(flat: list[float]) -> list[list[float]]:
+    return [flat[i:i + 2] for i in range(0, len(flat), 2)]
 
 
 class StateSI(NamedTuple):
     """One station of the solution in SI units, ready to copy into messages.
 
-    Joint vectors are lists of (x, y) in MOBILE_JOINTS order, in m, m/s and m/s^2.
+    Joint vectors are flat lists x0, y0, x1, y1, ... in MOBILE_JOINTS order, in m, m/s and
+    m/s^2 (``*_xy_*``); :attr:`position_m` and its kin give them as [x, y] pairs.
     """
 
     s_m: float
     joint_position: list[float]      # JOINT_NAMES order: m for actuator_ab, rad otherwise
     joint_velocity: list[float]      # m/s, rad/s
-    position_m: list[list[float]]
-    velocity_m_s: list[list[float]]
-    acceleration_m_s2: list[list[float]]
+    position_xy_m: list[float]
+    velocity_xy_m_s: list[float]
+    acceleration_xy_m_s2: list[float]
     d2_m: float
     mu_H_rad: float
     mu_B_rad: float
+
+    @property
+    def position_m(self) -> list[list[float]]:
+        """[x, y] of each mobile joint, m."""
+        return _pairs(self.position_xy_m)
+
+    @property
+    def velocity_m_s(self) -> list[list[float]]:
+        """[x, y] velocity of each mobile joint, m/s."""
+        return _pairs(self.velocity_xy_m_s)
+
+    @property
+    def acceleration_m_s2(self) -> list[list[float]]:
+        """[x, y] acceleration of each mobile joint, m/s^2."""
+        return _pairs(self.acceleration_xy_m_s2)
 
 
 def _wrap_rad(angle: float) -> float:
@@ -69,24 +92,38 @@ def lower_pairs(alpha: float, beta: float, delta: float, nu: float, lam: float,
     return positions, velocities
 
 
-def state_si(solution: Solution) -> StateSI:
-    """Convert a scalar :class:`Solution` (one station) to SI units."""
-    angle = solution.angle_deg.data.tolist()
-    rate = solution.angle_rate_deg_s.data.tolist()
-    # ANGLES order: alpha, beta, delta, epsilon, nu, lambda, gamma, tau, sigma.
-    picks = (0, 1, 2, 4, 5)
-    alpha, beta, delta, nu, lam = (angle[i] * RAD_PER_DEG for i in picks)
-    rates = tuple(rate[i] * RAD_PER_DEG for i in picks)
-    s_m = float(solution.s_mm) * M_PER_MM
-    positions, velocities = lower_pairs(alpha, beta, delta, nu, lam, rates,
-                                        s_m, float(solution.s_dot_mm_s) * M_PER_MM)
-    pos = (solution.position.data * M_PER_MM).tolist()
-    vel = (solution.velocity.data * M_PER_MM).tolist()
-    acc = (solution.acceleration.data * M_PER_MM).tolist()
+def _flat_si(rows: list[tuple[float, float]] | list[list[float]]) -> list[float]:
+    m = M_PER_MM
+    out: list[float] = []
+    for r in _ROWS:
+        x, y = rows[r]
+        out += (x * m, y * m)
+    return out
+
+
+def state_si(solution: ScalarSolution | Solution) -> StateSI:
+    """Convert one station to SI units.
+
+    ``solution`` is :func:`~gear_kinematics.model.kinematics.solve_scalar`'s result (the
+    node's path, plain floats) or a scalar :class:`Solution`.
+    """
+    if isinstance(solution, Solution):
+        solution = ScalarSolution(
+            float(solution.s_mm), float(solution.s_dot_mm_s), float(solution.s_ddot_mm_s2),
+            solution.position.data.tolist(), solution.velocity.data.tolist(),
+            solution.acceleration.data.tolist(), solution.angle_deg.data.tolist(),
+            solution.angle_rate_deg_s.data.tolist(), float(solution.d2_mm),
+            float(solution.d2_rate_mm_s), float(solution.mu_H_deg), float(solution.mu_B_deg))
+    angle = solution.angle_deg
+    rate = solution.angle_rate_deg_s
+    k = RAD_PER_DEG
+    i_a, i_b, i_d, i_n, i_l = _PICKS
+    s_m = solution.s_mm * M_PER_MM
+    positions, velocities = lower_pairs(
+        angle[i_a] * k, angle[i_b] * k, angle[i_d] * k, angle[i_n] * k, angle[i_l] * k,
+        (rate[i_a] * k, rate[i_b] * k, rate[i_d] * k, rate[i_n] * k, rate[i_l] * k),
+        s_m, solution.s_dot_mm_s * M_PER_MM)
     return StateSI(
-        s_m=s_m, joint_position=positions, joint_velocity=velocities,
-        position_m=[pos[r] for r in _ROWS], velocity_m_s=[vel[r] for r in _ROWS],
-        acceleration_m_s2=[acc[r] for r in _ROWS],
-        d2_m=float(solution.d2_mm) * M_PER_MM,
-        mu_H_rad=float(solution.mu_H_deg) * RAD_PER_DEG,
-        mu_B_rad=float(solution.mu_B_deg) * RAD_PER_DEG)
+        s_m, positions, velocities, _flat_si(solution.position), _flat_si(solution.velocity),
+        _flat_si(solution.acceleration), solution.d2_mm * M_PER_MM,
+        solution.mu_H_deg * RAD_PER_DEG, solution.mu_B_deg * RAD_PER_DEG)

@@ -66,3 +66,31 @@ def test_estimator_robust_to_noise_and_jitter():
     errors.sort()
     assert errors[len(errors) // 2] < 0.02 * 21.075
     assert errors[int(0.99 * len(errors))] < 0.1 * 21.075
+
+
+def test_estimator_running_sums_match_a_direct_fit():
+    """The running sums give the fit a direct least-squares solve gives over the same window.
+
+    The reference refits every window from scratch with numpy (tau about the newest sample),
+    over a stream with jitter, noise, gaps (resets) and time running backwards once.
+    """
+    import numpy as np
+    est = RateEstimator(window_s=0.05, max_samples=64, reset_after_s=0.5)
+    rng = random.Random(3)
+    window: list[tuple[float, float]] = []
+    t = 0.0
+    for i in range(3000):
+        t += 0.6 if i in (700, 1900) else (-0.01 if i == 1200 else 0.001 * (0.75 + rng.random()))
+        s = 450.0 + 21.075 * t + 15.0 * t * t + rng.gauss(0.0, 0.01)
+        got = est.update(t, s)
+        if window and not 0.0 <= t - window[-1][0] <= 0.5:
+            window = []
+        window.append((t, s))
+        while len(window) > 3 and t - window[0][0] > 0.05 or len(window) > 64:
+            window.pop(0)
+        if len(window) < 3:
+            continue
+        tau = np.array([w[0] for w in window]) - t
+        c2, c1, _ = np.polyfit(tau, np.array([w[1] for w in window]) - s, 2)
+        assert got.s_dot_mm_s == pytest.approx(c1, rel=1e-6, abs=1e-6), i
+        assert got.s_ddot_mm_s2 == pytest.approx(2.0 * c2, rel=1e-4, abs=1e-3), i
