@@ -21,7 +21,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
-        ('share/' + PACKAGE + '/msg_configs', glob('msg_configs/*.yaml')),
+        ('share/' + PACKAGE + '/msg_configs',
+         glob('msg_configs/*.yaml') + glob('msg_configs/*.json')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

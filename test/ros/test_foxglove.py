@@ -363,6 +363,48 @@ def test_a_client_that_never_reads_neither_blocks_nor_starves_the_others(view, t
             assert reader.wait() == 0, reader.stderr()
 
 
+def _panels(tree: Any) -> list[str]:
+    if isinstance(tree, str):
+        return [tree]
+    return _panels(tree['first']) + _panels(tree['second'])
+
+
+def test_layout_refers_to_what_the_server_serves(view, tmp_path):
+    """msg_configs/foxglove_layout.json: 3D, the mu_H and margin plots, gear position, diagnostics.
+
+    Every panel of the layout tree is configured, and every topic and field it reads is one
+    the live view serves (checked on the messages a client receives, not on our own lists).
+    """
+    layout = json.loads((REPO / 'msg_configs' / 'foxglove_layout.json').read_text())
+    panels = _panels(layout['layout'])
+    assert sorted(panels) == sorted(layout['configById'])
+    kinds = {panel.split('!')[0] for panel in panels}
+    assert kinds == {'3D', 'Plot', 'Indicator', 'DiagnosticSummary'}
+    view.publish('/gear/position', _string_cdr('DOWN'), 1_700_000_000_000_000_000)
+    until = {DYAD_TOPIC: 1, '/gear/position': 1, SCENE_TOPIC: 1}
+    with js_client(tmp_path, view.url, until=until) as client, Feeder(view, dyad_level=WARN):
+        assert client.wait() == 0, client.stderr()
+    latest = {r['topic']: r['message'] for r in client.records() if r['op'] == 'message'}
+    config = layout['configById']
+    (three_d,) = [config[p] for p in panels if p.startswith('3D!')]
+    assert three_d['topics'][SCENE_TOPIC]['visible'] is True
+    assert three_d['followTf'] == latest[SCENE_TOPIC]['entities'][0]['frameId']
+    paths = [path['value'] for p in panels if p.startswith('Plot!')
+             for path in config[p]['paths']]
+    paths += [config[p]['path'] for p in panels if p.startswith('Indicator!')]
+    fields = set()
+    for path in paths:
+        if path.lstrip('-').replace('.', '').isdigit():
+            continue  # a reference line: the dead centres at 0 and 180 deg
+        topic, field = path.split('.', 1)
+        assert field in latest[topic], path
+        fields.add(field)
+    assert {'mu_H_deg', 'gamma_min_deg', 'gamma_max_deg', 'stretch_margin_mm',
+            'fold_margin_mm', 'data'} <= fields
+    assert [config[p]['topicToRender'] for p in panels
+            if p.startswith('DiagnosticSummary!')] == ['/diagnostics']
+
+
 # The real node ------------------------------------------------------------------------------
 
 
