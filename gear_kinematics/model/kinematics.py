@@ -28,12 +28,12 @@ from __future__ import annotations
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
-from gear_kinematics.errors import AssemblyError
+from gear_kinematics.errors import AssemblyError, Loop
 from gear_kinematics.model.geometry import Geometry, SolverConstants
 from gear_kinematics.model.topology import (
     ANGLES,
@@ -57,8 +57,8 @@ _DEG = 180.0 / math.pi
 _I_ROW = BLOCK_JOINTS.index('I')
 _H_ROW = STORAGE_ORDER.index(DYAD_JOINT)
 
-REASON_ABC = 'triangle ABC does not close (actuator length out of reach of BC)'
-REASON_DYAD = 'guiding dyad GH-HI cannot close on I (d2 out of [|g - h|, g + h])'
+REASON_ABC = Loop.ABC.value
+REASON_DYAD = Loop.DYAD.value
 REASON_INPUT = 'actuator length and its rates must be finite numbers'
 REASON_OVERFLOW = 'velocities or accelerations overflow (s_dot_mm_s or s_ddot_mm_s2 too large)'
 
@@ -132,6 +132,28 @@ class Solution:
     mu_B_deg: FloatArray
 
 
+class ScalarSolution(NamedTuple):
+    """The kinematic state at one station in plain floats: :func:`solve_scalar`'s result.
+
+    The same quantities and units as :class:`Solution` (mm, mm/s, mm/s^2, degrees, deg/s);
+    joint vectors are lists of (x, y) in :data:`STORAGE_ORDER` (the block joints, then H) and
+    angles are lists in :data:`ANGLES` order.
+    """
+
+    s_mm: float
+    s_dot_mm_s: float
+    s_ddot_mm_s2: float
+    position: list[tuple[float, float]]
+    velocity: list[tuple[float, float]]
+    acceleration: list[tuple[float, float]]
+    angle_deg: list[float]
+    angle_rate_deg_s: list[float]
+    d2_mm: float
+    d2_rate_mm_s: float
+    mu_H_deg: float
+    mu_B_deg: float
+
+
 def unwrap_deg(angle_deg: npt.ArrayLike, axis: int = -1) -> FloatArray:
     """Unwrap angles in degrees along ``axis`` by multiples of 360 (Section 3.1)."""
     return np.unwrap(np.asarray(angle_deg, dtype=float), period=360.0, axis=axis)
@@ -144,7 +166,7 @@ class _ScalarOps:
     atan2 = staticmethod(math.atan2)
 
     @staticmethod
-    def require(ok: Any, s: Any, reason: str) -> None:
+    def require(ok: Any, s: Any, reason: Loop) -> None:
         if not ok:
             raise AssemblyError(0, float(s), reason)
 
@@ -163,9 +185,14 @@ class _ScalarOps:
 
     @staticmethod
     def finish(rows: tuple[list[tuple[float, float]], ...], h: tuple[tuple[float, float], ...],
-               angles: list[Any], rates: list[Any]) -> tuple[FloatArray, ...]:
-        vectors = np.array([r + [hv] for r, hv in zip(rows, h, strict=True)])
-        return vectors[0], vectors[1], vectors[2], np.array(angles), np.array(rates)
+               angles: list[float], rates: list[float]
+               ) -> tuple[list[tuple[float, float]], list[tuple[float, float]],
+                          list[tuple[float, float]], list[float], list[float]]:
+        pos, vel, acc = rows
+        pos.append(h[0])
+        vel.append(h[1])
+        acc.append(h[2])
+        return pos, vel, acc, angles, rates
 
 
 class _ArrayOps:
@@ -268,7 +295,7 @@ def _kernel(k: SolverConstants, s: Any, sd: Any, sdd: Any, ops: Any) -> tuple[An
     s2 = s * s
     along = (s2 - k.b2 + k.d0 * k.d0) / (2.0 * k.d0)
     off2 = s2 - along * along
-    ops.require((off2 > 0.0) & (s > 0.0), s, REASON_ABC)  # a length is positive
+    ops.require((off2 > 0.0) & (s > 0.0), s, Loop.ABC)  # a length is positive
     off = k.sign_b * sqrt(off2)
     bx = k.ax + along * k.ux - off * k.uy
     by = k.ay + along * k.uy + off * k.ux
@@ -293,7 +320,7 @@ def _kernel(k: SolverConstants, s: Any, sd: Any, sdd: Any, ops: Any) -> tuple[An
     d2 = sqrt(gix * gix + giy * giy)
     along = (k.g2 - k.h2 + d2 * d2) / (2.0 * d2)
     off2 = k.g2 - along * along
-    ops.require(off2 > 0.0, s, REASON_DYAD)
+    ops.require(off2 > 0.0, s, Loop.DYAD)
     off = k.sign_h * sqrt(off2)
     ux = gix / d2
     uy = giy / d2
@@ -381,26 +408,19 @@ def solve(geometry: Geometry, s_mm: npt.ArrayLike, s_dot_mm_s: npt.ArrayLike = 0
     k = geometry.solver_constants
     if isinstance(s_mm, float) and isinstance(s_dot_mm_s, float) \
             and isinstance(s_ddot_mm_s2, float):
-        if not (math.isfinite(s_mm) and math.isfinite(s_dot_mm_s)
-                and math.isfinite(s_ddot_mm_s2)):
-            _check_finite((s_mm, s_dot_mm_s, s_ddot_mm_s2), _RATE_NAMES)
-        s: Any = s_mm
-        sd: Any = s_dot_mm_s
-        sdd: Any = s_ddot_mm_s2
-        state = _kernel(k, s, sd, sdd, _ScalarOps)
-    else:
-        s_arr = np.asarray(s_mm, dtype=float)
-        if s_arr.ndim == 0:
-            return solve(geometry, float(s_arr), float(np.asarray(s_dot_mm_s)),
-                         float(np.asarray(s_ddot_mm_s2)))
-        if s_arr.ndim != 1:
-            raise ValueError(f's_mm must be a scalar or have shape (N,), got {s_arr.shape}')
-        sd_arr = np.broadcast_to(np.asarray(s_dot_mm_s, dtype=float), s_arr.shape)
-        sdd_arr = np.broadcast_to(np.asarray(s_ddot_mm_s2, dtype=float), s_arr.shape)
-        _check_finite((s_arr, sd_arr, sdd_arr), _RATE_NAMES)
-        s, sd, sdd = s_arr, sd_arr, sdd_arr
-        with np.errstate(over='ignore', invalid='ignore', divide='ignore'):  # checked below
-            state = _solve_arrays(k, s, sd, sdd)
+        return _scalar_as_solution(solve_scalar(geometry, s_mm, s_dot_mm_s, s_ddot_mm_s2))
+    s_arr = np.asarray(s_mm, dtype=float)
+    if s_arr.ndim == 0:
+        return solve(geometry, float(s_arr), float(np.asarray(s_dot_mm_s)),
+                     float(np.asarray(s_ddot_mm_s2)))
+    if s_arr.ndim != 1:
+        raise ValueError(f's_mm must be a scalar or have shape (N,), got {s_arr.shape}')
+    sd_arr = np.broadcast_to(np.asarray(s_dot_mm_s, dtype=float), s_arr.shape)
+    sdd_arr = np.broadcast_to(np.asarray(s_ddot_mm_s2, dtype=float), s_arr.shape)
+    _check_finite((s_arr, sd_arr, sdd_arr), _RATE_NAMES)
+    s, sd, sdd = s_arr, sd_arr, sdd_arr
+    with np.errstate(over='ignore', invalid='ignore', divide='ignore'):  # checked below
+        state = _solve_arrays(k, s, sd, sdd)
     pos, vel, acc, angle, rate, d2, d2_rate, mu_h, mu_b = state
     _check_overflow(s, (acc, vel, rate, d2_rate))
     return Solution(
@@ -410,6 +430,58 @@ def solve(geometry: Geometry, s_mm: npt.ArrayLike, s_dot_mm_s: npt.ArrayLike = 0
         d2_mm=d2, d2_rate_mm_s=d2_rate, mu_H_deg=mu_h, mu_B_deg=mu_b)
 
 
+def solve_scalar(geometry: Geometry, s_mm: float, s_dot_mm_s: float = 0.0,
+                 s_ddot_mm_s2: float = 0.0) -> ScalarSolution:
+    """Solve the linkage at one actuator length, in plain floats (the node's per-sample path).
+
+    The kernel of :func:`solve` on Python floats and :mod:`math`, with no numpy call: the
+    same operations, so the same bits as a scalar :func:`solve`.
+
+    Parameters
+    ----------
+    geometry : Geometry
+        The mechanism.
+    s_mm, s_dot_mm_s, s_ddot_mm_s2 : float
+        Actuator length (mm) and its first and second time derivatives (mm/s, mm/s^2).
+
+    Raises
+    ------
+    AssemblyError
+        As :func:`solve`: an input that is not finite, a loop that does not close
+        (:attr:`~gear_kinematics.errors.AssemblyError.loop` says which), or rates that
+        overflow.
+    """
+    if not (math.isfinite(s_mm) and math.isfinite(s_dot_mm_s) and math.isfinite(s_ddot_mm_s2)):
+        _check_finite((s_mm, s_dot_mm_s, s_ddot_mm_s2), _RATE_NAMES)
+    pos, vel, acc, angle, rate, d2, d2_rate, mu_h, mu_b = _kernel(
+        geometry.solver_constants, s_mm, s_dot_mm_s, s_ddot_mm_s2, _ScalarOps)
+    # One sum finds an inf or NaN among the rates (a sum of finite values that overflows is
+    # an overflow too); positions and angles are finite for finite inputs.
+    total = d2_rate + sum(rate)
+    for x, y in vel:
+        total += x + y
+    for x, y in acc:
+        total += x + y
+    if not math.isfinite(total):
+        raise AssemblyError(0, float(s_mm), REASON_OVERFLOW)
+    return ScalarSolution(s_mm, s_dot_mm_s, s_ddot_mm_s2, pos, vel, acc, angle, rate, d2,
+                          d2_rate, mu_h, mu_b)
+
+
+def _scalar_as_solution(one: ScalarSolution) -> Solution:
+    """A :class:`Solution` of 0-d and (2,) arrays holding one scalar station."""
+    return Solution(
+        s_mm=np.asarray(one.s_mm), s_dot_mm_s=np.asarray(one.s_dot_mm_s),
+        s_ddot_mm_s2=np.asarray(one.s_ddot_mm_s2),
+        position=JointArrays(np.array(one.position)),
+        velocity=JointArrays(np.array(one.velocity)),
+        acceleration=JointArrays(np.array(one.acceleration)),
+        angle_deg=AngleArrays(np.array(one.angle_deg)),
+        angle_rate_deg_s=AngleArrays(np.array(one.angle_rate_deg_s)),
+        d2_mm=np.asarray(one.d2_mm), d2_rate_mm_s=np.asarray(one.d2_rate_mm_s),
+        mu_H_deg=np.asarray(one.mu_H_deg), mu_B_deg=np.asarray(one.mu_B_deg))
+
+
 _RATE_NAMES = ('s_mm', 's_dot_mm_s', 's_ddot_mm_s2')
 _SUM_CHECK_SIZE = 4096  # above this, _check_overflow sums first (cheaper than isfinite)
 
@@ -417,10 +489,6 @@ _SUM_CHECK_SIZE = 4096  # above this, _check_overflow sums first (cheaper than i
 def _check_overflow(s: Any, values: tuple[Any, ...]) -> None:
     """Raise at the first station whose rates overflowed: finite inputs, no silent inf/NaN."""
     for value in values:
-        if isinstance(value, float):             # the scalar path's d2 rate
-            if not math.isfinite(value):
-                raise AssemblyError(0, float(s), REASON_OVERFLOW)
-            continue
         if value.size > _SUM_CHECK_SIZE:
             # One pass, no temporary: a NaN or inf anywhere makes the sum non-finite (a sum
             # that overflows from finite values only costs the exact check below).
