@@ -5,22 +5,22 @@ background thread chunks, compresses and writes; every ``flush_interval_s`` it c
 and fsyncs, so a kill or a power loss loses at most about that much (``gear-kinematics recover``
 then rebuilds the index). Nothing here raises into the publishing path: a message that cannot
 be recorded is dropped and counted, and the first failure stays in :attr:`Recorder.error` as
-one line for the node's diagnostics. The bag layout itself is :mod:`gear_kinematics.bag.bagfile`.
+one line for the node's diagnostics. The bag layout itself is :mod:`gear_kinematics.bag.metadata`.
 
-CDR is made by rosbags' serializer from the installed ``.msg`` definitions, not by
-``rclpy.serialization.serialize_message``: the Jazzy wheels report the rmw's *estimated* size
-as the buffer length, so a JointState with an empty ``effort`` came out 4 bytes too long
-(uninitialised padding bytes, too) and strict readers reject it. Raw CDR given to
-:meth:`Recorder.write` is cut to the length its content defines, for the same reason.
+Raw CDR given to :meth:`Recorder.write` (bytes, bytearray or memoryview) is recorded unchanged:
+the caller owns its exact length (the node serializes each message once, for publishing and
+recording alike). A message object is serialized by rosbags from the installed ``.msg``
+definitions (:class:`gear_kinematics.bag.serialize.ObjectSerializer`), not by
+``rclpy.serialization.serialize_message``, whose Jazzy wheels report the rmw's *estimated* size
+(a JointState with an empty ``effort`` came out 4 bytes too long, which strict readers reject).
 """
 
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 import contextlib
 from importlib.metadata import version
-import operator
 import os
 from pathlib import Path
 import threading
@@ -30,14 +30,12 @@ from typing import Any, NamedTuple
 import weakref
 
 from mcap.writer import Writer
-import numpy as np
-from rosbags.interfaces import Nodetype
-from rosbags.typesys import get_types_from_msg, get_typestore, Stores
-from rosbags.typesys.store import Typestore
 
-from gear_kinematics.bag import bagfile
-from gear_kinematics.bag.bagfile import BagFile, BagTopic
-from gear_kinematics.errors import RecorderError
+from gear_kinematics.bag import metadata as meta
+from gear_kinematics.bag.metadata import BagFile, BagTopic
+from gear_kinematics.bag.serialize import ObjectSerializer
+from gear_kinematics.errors import one_line, RecorderError
+from gear_kinematics.wire import msgdefs
 
 _POLL_S = 0.01  # the writer thread's wake-up period when idle
 _YIELD_EVERY = 64  # messages the writer thread handles before it lets the caller run
@@ -57,7 +55,7 @@ class TopicSpec(NamedTuple):
         ``pkg/msg/Type``; its ``.msg`` files must be installed.
     qos : rclpy QoSProfile, Mapping or None
         The QoS the topic is published (or, for an input, offered) with; see
-        :func:`gear_kinematics.bag.bagfile.offered_qos`. None is rclpy's default profile.
+        :func:`gear_kinematics.bag.metadata.offered_qos`. None is rclpy's default profile.
     """
 
     name: str
@@ -92,129 +90,20 @@ class RecorderStats(NamedTuple):
 
 # --- CDR --------------------------------------------------------------------------------
 
-_DTYPES = {'bool': np.bool_, 'byte': np.uint8, 'char': np.uint8, 'int8': np.int8,
-           'uint8': np.uint8, 'int16': np.int16, 'uint16': np.uint16, 'int32': np.int32,
-           'uint32': np.uint32, 'int64': np.int64, 'uint64': np.uint64,
-           'float32': np.float32, 'float64': np.float64}
-_PLACEHOLDER = 'structure_needs_at_least_one_member'  # rosbags' field of an empty message
-
-
-def _typestore(type_names: Sequence[str]) -> Typestore:
-    """A rosbags type store of exactly the definitions written into the bag's schemas."""
-    store = get_typestore(Stores.EMPTY)
-    for name in type_names:
-        store.register(get_types_from_msg(bagfile.message_definition(name), name))
-    for name in list(store.fielddefs):
-        store.get_msgdef(name)  # generate the code now, not on the first write() of a type
-    return store
-
-
-def _signed_byte(value: Any) -> int:
-    # rclpy holds a byte as bytes of length 1; rosbags packs it as a signed char.
-    number = value[0] if isinstance(value, (bytes, bytearray)) else int(value)
-    return number - 256 if number > 127 else number
-
-
-def _to_array(base: str) -> Callable[[Any], np.ndarray]:
-    dtype = np.dtype(_DTYPES[base])
-
-    def convert(value: Any) -> np.ndarray:
-        if isinstance(value, _RAW):
-            return np.frombuffer(value, dtype)
-        if isinstance(value, list) and value and isinstance(value[0], bytes):
-            return np.frombuffer(b''.join(value), dtype)  # rclpy's byte[]
-        return np.ascontiguousarray(value, dtype)  # rclpy's array.array, numpy, or a list
-
-    return convert
-
-
-def _then(read: Callable[[Any], Any], convert: Callable[[Any], Any]) -> Callable[[Any], Any]:
-    return lambda message: convert(read(message))
-
-
-class _Adapter:
-    """Makes message objects (rclpy's, or anything with the same attributes) serializable.
-
-    rosbags' serializer reads fields by attribute, so most rclpy messages pass as they are.
-    A type is copied into rosbags' dataclass only when a field needs converting: primitive
-    arrays and sequences (rclpy: ``array.array`` or lists; rosbags: numpy) and ``byte``.
-    """
-
-    def __init__(self, store: Typestore) -> None:
-        self._store = store
-        self._adapters: dict[str, Callable[[Any], Any] | None] = {}
-
-    def get(self, type_name: str) -> Callable[[Any], Any] | None:
-        """The converter of ``type_name``, or None if its objects serialize as they are."""
-        if type_name in self._adapters:
-            return self._adapters[type_name]
-        getters: list[Callable[[Any], Any]] = []
-        needed = False
-        for field, desc in self._store.fielddefs[type_name][1]:
-            if field == _PLACEHOLDER:
-                getters.append(lambda _message: 0)
-                needed = True
-                continue
-            read = operator.attrgetter(field)
-            convert = self._field(desc)
-            if convert is None:
-                getters.append(read)
-            else:
-                getters.append(_then(read, convert))
-                needed = True
-        adapter = None
-        if needed:
-            cls = self._store.types[type_name]
-
-            def adapter(message: Any) -> Any:
-                return cls(*[get(message) for get in getters])
-
-        self._adapters[type_name] = adapter
-        return adapter
-
-    def _field(self, desc: Any) -> Callable[[Any], Any] | None:
-        kind = desc[0]
-        if kind == Nodetype.BASE:
-            return _signed_byte if desc[1][0] == 'byte' else None
-        if kind == Nodetype.NAME:
-            return self.get(desc[1])
-        (item_kind, item), _count = desc[1]
-        if item_kind == Nodetype.BASE:
-            return None if item[0] == 'string' else _to_array(item[0])
-        inner = self.get(item)
-        if inner is None:
-            return None
-        return lambda items: [inner(x) for x in items]
-
-
 class _Encoder:
-    """CDR bytes of one message type, exactly as long as the content defines."""
+    """The bytes to record for one type: raw CDR as given, or a message object serialized."""
 
-    def __init__(self, store: Typestore, adapter: _Adapter, type_name: str) -> None:
+    def __init__(self, serializer: ObjectSerializer, type_name: str) -> None:
         self.type_name = type_name
-        self._store = store
-        self._msgdef = store.get_msgdef(type_name)
-        self._adapt = adapter.get(type_name)
+        self._serialize = serializer.serialize
 
-    def __call__(self, message: Any) -> bytes | memoryview:
+    def __call__(self, message: Any) -> bytes:
         if isinstance(message, _RAW):
-            return bytes(self.trim(memoryview(message)))  # a copy: the caller may reuse it
-        if self._adapt is not None:
-            message = self._adapt(message)
-        return self._store.serialize_cdr(message, self.type_name)
-
-    def trim(self, raw: memoryview) -> memoryview:
-        """``raw`` without what follows the message (rclpy's stray bytes); raises if short."""
-        raw = raw.cast('B') if raw.format != 'B' or raw.ndim != 1 else raw
-        if len(raw) < 4 or raw[0] != 0 or raw[1] > 1:
-            raise RecorderError('not CDR: no CDR_LE/CDR_BE encapsulation header')
-        if raw[1] == 1:
-            end, _ = self._msgdef.getsize_cdr_to_ros1(raw[4:], 0, None, 0, self._store)
-        else:
-            _, end = self._msgdef.deserialize_cdr_be(raw[4:], 0, self._msgdef.cls, self._store)
-        if 4 + end > len(raw):
-            raise RecorderError(f'truncated CDR: {len(raw)} bytes, the content needs {4 + end}')
-        return raw[:4 + end]
+            raw = message if isinstance(message, bytes) else bytes(message)  # caller may reuse
+            if len(raw) < 4 or raw[0] != 0 or raw[1] > 1:
+                raise RecorderError('not CDR: no CDR_LE/CDR_BE encapsulation header')
+            return raw
+        return self._serialize(message, self.type_name)
 
 
 # --- the writer thread ------------------------------------------------------------------
@@ -230,21 +119,13 @@ class _FirstError:
             self.text = ' '.join(text.split())
 
 
-def _describe(exc: BaseException) -> str:
-    if isinstance(exc, OSError) and exc.strerror:
-        return exc.strerror
-    if isinstance(exc, RecorderError):
-        return str(exc)
-    return f'{type(exc).__name__}: {exc}' if str(exc) else type(exc).__name__
-
-
 class _Worker:
     """Owns the open file; everything here but :meth:`stop` runs on the writer thread."""
 
     def __init__(self, *, stream: Any, mcap: Writer, directory: Path, file_path: Path,
                  topics: Sequence[BagTopic], flush_interval_s: float,
                  custom_data: Mapping[str, str] | None, error: _FirstError) -> None:
-        self.queue: deque[tuple[int, int, int, int, bytes | memoryview]] = deque()
+        self.queue: deque[tuple[int, int, int, int, bytes]] = deque()
         self.written = [0] * len(topics)
         self.bytes_written = 0
         self.file_bytes = stream.tell()
@@ -347,7 +228,7 @@ class _Worker:
         if self._failed:
             return
         try:
-            self._mcap.flush()  # closes the chunk and writes its message indexes
+            self._mcap.flush()  # type: ignore[no-untyped-call]  # closes the chunk
             os.fsync(self._stream.fileno())
         except Exception as exc:
             self._fail('flushing', exc)
@@ -358,7 +239,7 @@ class _Worker:
     def _fail(self, action: str, exc: BaseException) -> None:
         self._failed = True
         self._error.set(f'recording to {self._file_path} failed while {action}: '
-                        f'{_describe(exc)}; {self._durable} messages are on disk '
+                        f'{one_line(exc)}; {self._durable} messages are on disk '
                         f'(`gear-kinematics recover {self._directory}` indexes them)')
 
     def metadata(self) -> dict[str, Any]:
@@ -367,20 +248,20 @@ class _Worker:
         topics = [t._replace(message_count=n) for t, n in zip(self._topics, self.written,
                                                                    strict=True)]
         span = BagFile(self._file_path.name, count, self._start_ns, self._end_ns)
-        return bagfile.bag_metadata([span], topics, custom_data=self._custom_data)
+        return meta.bag_metadata([span], topics, custom_data=self._custom_data)
 
     def _finish(self) -> None:
         if not self._failed:
             try:
                 metadata = self.metadata()
-                self._mcap.add_metadata(bagfile.ROSBAG2_METADATA,
-                                        bagfile.rosbag2_metadata_record(metadata))
-                self._mcap.finish()
+                self._mcap.add_metadata(meta.ROSBAG2_METADATA,
+                                        meta.rosbag2_metadata_record(metadata))
+                self._mcap.finish()  # type: ignore[no-untyped-call]
                 self._stream.flush()
                 os.fsync(self._stream.fileno())
                 self.file_bytes = self._stream.tell()
                 self._stream.close()
-                bagfile.write_metadata(self._directory, metadata)
+                meta.write_metadata(self._directory, metadata)
             except Exception as exc:
                 self._fail('finishing the file', exc)
         with contextlib.suppress(OSError):
@@ -449,7 +330,7 @@ class Recorder:
         self._worker: _Worker | None = None
         self._drop_lock = threading.RLock()  # the caller's side only; never the writer's
         self._dropped = 0
-        compression_kind = bagfile.compression_type(compression)
+        compression_kind = meta.compression_type(compression)
         if not isinstance(chunk_size_bytes, int) or chunk_size_bytes < 1:
             raise RecorderError(f'chunk_size_bytes must be a positive integer, got '
                                 f'{chunk_size_bytes!r}')
@@ -467,7 +348,7 @@ class Recorder:
             stream, mcap = self._open(bag_topics, compression_kind, chunk_size_bytes,
                                       custom_data)
         except Exception as exc:  # the path's fault: told through `error`, never raised
-            self._error.set(f'cannot record to {self._directory}: {_describe(exc)}')
+            self._error.set(f'cannot record to {self._directory}: {one_line(exc)}')
             return
         self._worker = _Worker(stream=stream, mcap=mcap, directory=self._directory,
                                file_path=self._file_path, topics=bag_topics,
@@ -487,21 +368,20 @@ class Recorder:
                 spec = TopicSpec(*spec)
             if not isinstance(spec.name, str) or not spec.name:
                 raise RecorderError(f'topic name must be a non-empty string, got {spec.name!r}')
-            bagfile.message_definition(spec.type_name)  # raises, naming a type not installed
+            msgdefs.message_definition(spec.type_name)  # raises, naming a type not installed
             if spec.type_name not in type_names:
                 type_names.append(spec.type_name)
-        store = _typestore(type_names)
-        adapter = _Adapter(store)
-        encoders = {name: _Encoder(store, adapter, name) for name in type_names}
+        serializer = ObjectSerializer(type_names)
+        encoders = {name: _Encoder(serializer, name) for name in type_names}
         topics: dict[str, _Topic] = {}
         bag_topics: list[BagTopic] = []
         for index, spec in enumerate(TopicSpec(*s) for s in specs):
             if spec.name in topics:
                 raise RecorderError(f'topic {spec.name!r} is given twice')
-            qos = bagfile.offered_qos(spec.qos, where=f'topic {spec.name}')
+            qos = meta.offered_qos(spec.qos, where=f'topic {spec.name}')
             topics[spec.name] = _Topic(index, spec.name, encoders[spec.type_name])
             bag_topics.append(BagTopic(spec.name, spec.type_name,
-                                       bagfile.type_hash(spec.type_name), (qos,)))
+                                       msgdefs.type_hash(spec.type_name), (qos,)))
         return topics, bag_topics
 
     def _open(self, topics: Sequence[BagTopic], compression: Any, chunk_size_bytes: int,
@@ -512,25 +392,25 @@ class Recorder:
                                 'written over)')
         stream = open(self._file_path, 'xb')  # the writer thread closes it
         try:
-            bagfile.fsync_directory(self._directory)
+            meta.fsync_directory(self._directory)
             mcap = Writer(stream, chunk_size=chunk_size_bytes, compression=compression)
-            mcap.start(profile=bagfile.PROFILE, library=f'gear_kinematics recorder; mcap-python/'
+            mcap.start(profile=meta.PROFILE, library=f'gear_kinematics recorder; mcap-python/'
                        f'{version("mcap")}')
             schema_ids: dict[str, int] = {}
             for topic in topics:
                 if topic.type_name not in schema_ids:
                     schema_ids[topic.type_name] = mcap.register_schema(
-                        topic.type_name, bagfile.SCHEMA_ENCODING,
-                        bagfile.message_definition(topic.type_name).encode())
+                        topic.type_name, meta.SCHEMA_ENCODING,
+                        msgdefs.message_definition(topic.type_name).encode())
             for topic in topics:
                 mcap.register_channel(
-                    topic.name, bagfile.MESSAGE_ENCODING, schema_ids[topic.type_name],
-                    {'offered_qos_profiles': bagfile.qos_yaml(topic.offered_qos),
-                     'topic_type_hash': topic.type_hash})
+                    topic.name, meta.MESSAGE_ENCODING, schema_ids[topic.type_name],
+                    {meta.QOS_KEY: meta.qos_yaml(topic.offered_qos),
+                     meta.TYPE_HASH_KEY: topic.type_hash})
             # The version-9 metadata up front: a file cut short still has it for rosbag2.
-            initial = bagfile.bag_metadata([BagFile(self._file_path.name, 0, 0, 0)], topics,
+            initial = meta.bag_metadata([BagFile(self._file_path.name, 0, 0, 0)], topics,
                                            custom_data=custom_data)
-            mcap.add_metadata(bagfile.ROSBAG2_METADATA, bagfile.rosbag2_metadata_record(initial))
+            mcap.add_metadata(meta.ROSBAG2_METADATA, meta.rosbag2_metadata_record(initial))
             stream.flush()
             os.fsync(stream.fileno())
         except BaseException:
@@ -549,9 +429,10 @@ class Recorder:
         ----------
         topic : str
             One of the recorded topic names.
-        message : message object or bytes
-            A message of the topic's type (an rclpy message, or any object with its fields),
-            or its CDR (e.g. from ``rclpy.serialization.serialize_message``; cut to length).
+        message : bytes, bytearray, memoryview or message object
+            The message's CDR, recorded unchanged (it must be exactly as long as its content:
+            the bytes published, e.g. from :mod:`gear_kinematics.wire`); or a message of the
+            topic's type (an rclpy message, or any object with its fields), serialized here.
         log_time_ns : int
             Receive/record time, ns since the epoch of the node's clock (rosbag2's
             ``recv_timestamp``; ``ros2 bag play`` replays by it).
@@ -584,7 +465,7 @@ class Recorder:
                                     f'{publish_time_ns!r} ns')
             data = entry.encode(message)
         except Exception as exc:  # a bad message must not stop the node
-            self._drop(f'cannot record a message on {topic}: {_describe(exc)}')
+            self._drop(f'cannot record a message on {topic}: {one_line(exc)}')
             return False
         worker.queue.append((entry.index, log_time_ns, publish_time_ns, sequence, data))
         return True

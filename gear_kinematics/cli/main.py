@@ -17,17 +17,13 @@ import tempfile
 from typing import NoReturn
 
 from gear_kinematics.cli.argtypes import bounded
-from gear_kinematics.errors import GearKinematicsError
+from gear_kinematics.errors import GearKinematicsError, UsageError
 from gear_kinematics.model.config import load_geometry
 from gear_kinematics.model.dyad import analyse_dyad, DyadReport
 from gear_kinematics.model.sweep import stroke_sweep
 
 EXIT_USAGE = 2
 PROG = 'gear-kinematics'
-
-
-class UsageError(GearKinematicsError):
-    """A command-line value that cannot be used."""
 
 
 def _write_atomically(path: Path, text: str) -> None:
@@ -88,7 +84,7 @@ def _cmd_dyad(args: argparse.Namespace) -> int:
     geometry = load_geometry(args.config)
     report = analyse_dyad(geometry, args.gamma_min)
     if args.plot:
-        from gear_kinematics.offline.plots import plot_dyad_domain
+        from gear_kinematics.offline.figures import plot_dyad_domain
         try:
             plot_dyad_domain(report, args.plot)
         except OSError as exc:
@@ -140,14 +136,10 @@ def build_parser() -> argparse.ArgumentParser:
     dyad.add_argument('--plot', metavar='F.png', help='draw the admissible (g, h) domain')
     dyad.set_defaults(func=_cmd_dyad)
 
-    from gear_kinematics.offline.compare import add_compare_parser
-    from gear_kinematics.offline.figures import add_plot_parser
-    add_compare_parser(sub, config_help)
-    add_plot_parser(sub, config_help)
-    from gear_kinematics.offline.analyze import add_analyze_parser
-    add_analyze_parser(sub, config_help)
-    from gear_kinematics.bag.bagfile import add_recover_parser
-    add_recover_parser(sub)
+    # One module of cli/ per further command, each with register(commands, config_help).
+    from gear_kinematics.cli import analyze, compare, plot, recover
+    for command in (compare, plot, analyze, recover):
+        command.register(sub, config_help)
     from gear_kinematics.cli.rig import add_rig_parser
     add_rig_parser(sub, config_help)
     return parser

@@ -1,9 +1,7 @@
 """Cross-verification of the model against an external solver's export (Sections 2.3, 3.3).
 
-A reference is a table of instants ``t_s`` and, for some joints P, the columns ``P_x_mm``,
-``P_y_mm``, ``P_v_mm_s`` (speed, or velocity signed along the path tangent as GIM exports it)
-and ``P_a_mm_s2`` (acceleration magnitude). It comes from a CSV file
-(:func:`read_reference_csv`) or from a recording of the node (:func:`read_reference_bag`);
+A reference (:mod:`gear_kinematics.offline.reference`: a CSV export or a recording) is a table
+of instants ``t_s`` and, for some joints P, positions, velocities and accelerations;
 :func:`compare_reference` takes the decoded :class:`ReferenceTable` whatever its source.
 
 The model is evaluated exactly at the reference instants under the constant-rate law of
@@ -22,36 +20,25 @@ that minimises the velocity RMSE of joint B, as the paper does, and removes it.
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Mapping, Sequence
-import csv
 from dataclasses import dataclass
-import json
-import math
-import os
-from pathlib import Path
-import sys
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from gear_kinematics.errors import GearKinematicsError
-from gear_kinematics.model.config import load_geometry
+from gear_kinematics.errors import ReferenceDataError
 from gear_kinematics.model.geometry import Geometry
 from gear_kinematics.model.kinematics import Solution, solve
 from gear_kinematics.model.topology import MOBILE_JOINTS
-from gear_kinematics.wire import topics
+from gear_kinematics.offline.reference import QUANTITIES, ReferenceSeries, ReferenceTable
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 
-#: The compared quantities, in the order of Table 3, with their column suffix and unit.
-QUANTITIES = ('x', 'y', 'v', 'a')
+#: The unit and label of each compared quantity (:data:`QUANTITIES`, Table 3's order).
 UNITS = {'x': 'mm', 'y': 'mm', 'v': 'mm/s', 'a': 'mm/s2'}
 LABELS = {'x': 'position, X', 'y': 'position, Y', 'v': 'velocity', 'a': 'acceleration'}
-_SUFFIX = {'x': 'x_mm', 'y': 'y_mm', 'v': 'v_mm_s', 'a': 'a_mm_s2'}
-_COLUMN = {f'{p}_{_SUFFIX[q]}': (p, q) for p in MOBILE_JOINTS for q in QUANTITIES}
 
 #: The joints of Table 3, compared by default.
 DEFAULT_JOINTS = ('B', 'H', 'F')
@@ -68,52 +55,8 @@ LOCAL_FLOOR = 1e-6
 TIME_TOLERANCE_S = 1e-6
 #: JSON keys of one quantity, in order.
 METRIC_KEYS = ('rmse', 'emax', 'max_local_pct', 'mean_norm_pct', 'max_norm_pct')
-#: Text cells read as a missing value (GIM writes the null first velocity as an empty cell).
-_MISSING_TEXT = frozenset({'', 'nan', 'null', 'none', 'na', 'n/a', '-'})
-# Fixed joint about which each mobile joint turns: its path is a circle about it.
-_PIVOT = {p: ('G' if p == 'H' else 'C') for p in MOBILE_JOINTS}
-_MM_PER_M = 1000.0
-_JOINTS_TOPIC = topics.JOINTS
-_LENGTH_TOPIC = topics.INPUT
-
-
-class ReferenceDataError(GearKinematicsError):
-    """A reference table, file or comparison option that cannot be used."""
-
-
-@dataclass(frozen=True)
-class ReferenceSeries:
-    """One reference column: values (unit of the quantity) and where they exist.
-
-    ``values[~valid]`` is NaN and never reaches a metric: every metric selects ``valid``.
-    """
-
-    values: FloatArray  # shape (N,)
-    valid: BoolArray    # shape (N,)
-
-    @property
-    def missing(self) -> int:
-        """Number of missing (empty, null or NaN) cells."""
-        return int(np.count_nonzero(~self.valid))
-
-
-@dataclass(frozen=True)
-class ReferenceTable:
-    """A decoded reference: instants (s) and, per (joint, quantity), one column."""
-
-    source: str
-    t_s: FloatArray  # shape (N,), strictly increasing
-    series: Mapping[tuple[str, str], ReferenceSeries]
-
-    @property
-    def joints(self) -> tuple[str, ...]:
-        """The joints with at least one column, in :data:`MOBILE_JOINTS` order."""
-        present = {p for p, _ in self.series}
-        return tuple(p for p in MOBILE_JOINTS if p in present)
-
-    def quantities(self, joint: str) -> tuple[str, ...]:
-        """Return the quantities of ``joint`` present, in :data:`QUANTITIES` order."""
-        return tuple(q for q in QUANTITIES if (joint, q) in self.series)
+#: Fixed joint about which each mobile joint turns: its path is a circle about it.
+PIVOT = {p: ('G' if p == 'H' else 'C') for p in MOBILE_JOINTS}
 
 
 @dataclass(frozen=True)
@@ -276,7 +219,7 @@ def tangential_velocity_mm_s(geometry: Geometry, solution: Solution, joint: str)
     its path tangent is defined everywhere, also where the velocity vanishes and reverses.
     Returns shape (N,).
     """
-    centre = np.asarray(geometry.G_mm if _PIVOT[joint] == 'G' else geometry.C_mm)
+    centre = np.asarray(geometry.G_mm if PIVOT[joint] == 'G' else geometry.C_mm)
     arm = solution.position[joint] - centre
     vel = solution.velocity[joint]
     return np.asarray((arm[:, 0] * vel[:, 1] - arm[:, 1] * vel[:, 0])
@@ -474,353 +417,10 @@ def _search_offset(v_an: Mapping[str, FloatArray], v_ref: Mapping[str, Reference
 
 # -- Reading references ----------------------------------------------------------------------
 
-def _cell_value(text: str, where: str) -> float:
-    cell = text.strip()
-    if cell.lower() in _MISSING_TEXT:
-        return math.nan
-    try:
-        return float(cell)
-    except ValueError:
-        raise ReferenceDataError(f'{where}: expected a number, got {cell!r}') from None
 
-
-def read_reference_csv(path: str | os.PathLike[str]) -> ReferenceTable:
-    """Read a reference CSV: a header with ``t_s`` and any of the ``P_x_mm``-style columns.
-
-    Empty, ``nan`` or ``null`` cells are missing values (GIM's null first velocity); other
-    columns (e.g. GIM's extra exports) are ignored. Rows may not be ragged.
-
-    Raises
-    ------
-    ReferenceDataError
-        When the file cannot be read, has no ``t_s`` column or no joint column, or a cell
-        holds text that is not a number.
-    """
-    file = Path(path)
-    try:
-        with file.open(encoding='utf-8-sig', newline='') as stream:
-            rows = list(csv.reader(stream))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ReferenceDataError(f'{file}: cannot read: {getattr(exc, "strerror", None) or exc}'
-                                 ) from None
-    except csv.Error as exc:
-        raise ReferenceDataError(f'{file}: malformed CSV: {exc}') from None
-    rows = [row for row in rows if any(cell.strip() for cell in row)]
-    if not rows:
-        raise ReferenceDataError(f'{file}: empty file')
-    header = [name.strip() for name in rows[0]]
-    if 't_s' not in header:
-        raise ReferenceDataError(f'{file}: no t_s column (header: {",".join(header)[:80]})')
-    for name in set(header):
-        if header.count(name) > 1:
-            raise ReferenceDataError(f'{file}: column {name!r} appears twice')
-    wanted = {i: name for i, name in enumerate(header) if name == 't_s' or name in _COLUMN}
-    if len(wanted) == 1:
-        raise ReferenceDataError(f'{file}: no joint column (expected e.g. B_x_mm, B_v_mm_s)')
-    data = np.empty((len(rows) - 1, len(header)))
-    for r, row in enumerate(rows[1:], start=2):
-        if len(row) != len(header):
-            raise ReferenceDataError(f'{file}: line {r}: {len(row)} cells, the header has '
-                                     f'{len(header)}')
-        for i, name in wanted.items():
-            data[r - 2, i] = _cell_value(row[i], f'{file}: line {r}, column {name}')
-    if data.shape[0] == 0:
-        raise ReferenceDataError(f'{file}: no data rows')
-    t_i = header.index('t_s')
-    t_s = data[:, t_i]
-    missing_t = np.flatnonzero(np.isnan(t_s))
-    if missing_t.size:
-        raise ReferenceDataError(f'{file}: line {missing_t[0] + 2}: t_s is missing')
-    series = {}
-    for i, name in wanted.items():
-        if name != 't_s':
-            values = data[:, i].copy()
-            series[_COLUMN[name]] = ReferenceSeries(values, np.isfinite(values))
-    return ReferenceTable(str(file), t_s, series)
-
-
-def is_recording(path: str | os.PathLike[str]) -> bool:
-    """Whether ``path`` names a recording (a rosbag2 directory or an .mcap file)."""
-    file = Path(path)
-    return file.is_dir() or file.suffix.lower() == '.mcap'
-
-
-def _bag_files(path: Path) -> list[Path]:
-    if path.is_file():
-        return [path]
-    if not path.is_dir():
-        raise ReferenceDataError(f'{path}: cannot read: No such file or directory')
-    files = sorted(path.glob('*.mcap'))
-    if not files:
-        storage = ' (sqlite3 bags are not supported: record with --storage mcap)' \
-            if any(path.glob('*.db3')) else ''
-        raise ReferenceDataError(f'{path}: no .mcap file in the recording{storage}')
-    return files
-
-
-def read_reference_bag(path: str | os.PathLike[str], geometry: Geometry) -> ReferenceTable:
-    """Decode a recording of the node into a reference table.
-
-    Reads ``mechanism/joints`` (trajectory_msgs/MultiDOFJointTrajectory: joint_names and
-    points[0] translations in m, linear velocities in m/s, linear accelerations in m/s^2) and
-    ``actuator/length`` (std_msgs/Float64, m). Each joints message is paired with the latest
-    actuator length logged at or before it, and its instant is the one of the constant-rate
-    law at that length, t = (s - s0) / rate, so the model is evaluated at the length the node
-    solved. Without an ``actuator/length`` topic the instants are the header stamps from the
-    first message. Velocities and accelerations become the magnitudes |v| and |a| in mm/s and
-    mm/s^2; joints absent from a message, or empty velocity / acceleration arrays, are missing.
-
-    Only the first stroke at the law's rate is compared: where the recording has
-    ``joint_states``, a joints message is kept only if the s_dot solved with it (velocity of
-    ``actuator_ab``, same header stamp) is the config's rate, and only while s keeps growing.
-    The node's own recordings hold at the stroke ends and may loop back; those samples are
-    not on the paper's law, so they are left out, not compared.
-
-    Raises
-    ------
-    ReferenceDataError
-        When the recording cannot be read or holds no ``mechanism/joints`` message.
-    """
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
-    from mcap_ros2.decoder import DecoderFactory
-
-    source = Path(path)
-    lengths: list[tuple[int, float]] = []
-    joints: list[tuple[int, float, Any]] = []
-    s_dot_m_s: dict[float, float] = {}
-    try:
-        for file in _bag_files(source):
-            with file.open('rb') as stream:
-                reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-                for _, channel, message, msg in reader.iter_decoded_messages(
-                        topics=topics.both_spellings(_JOINTS_TOPIC, _LENGTH_TOPIC,
-                                                     topics.JOINT_STATES),
-                        log_time_order=True):
-                    if topics.same_topic(channel.topic, _LENGTH_TOPIC):
-                        lengths.append((message.log_time, float(msg.data)))
-                    elif topics.same_topic(channel.topic, topics.JOINT_STATES):
-                        if len(msg.velocity):
-                            stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-                            s_dot_m_s[stamp] = float(msg.velocity[0])
-                    else:
-                        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-                        joints.append((message.log_time, stamp, msg))
-    except ReferenceDataError:
-        raise
-    except (OSError, McapError, ValueError, KeyError, AttributeError) as exc:
-        raise ReferenceDataError(f'{source}: cannot decode the recording: {exc}') from None
-    if not joints:
-        raise ReferenceDataError(f'{source}: no message on {_JOINTS_TOPIC}')
-    if s_dot_m_s:
-        rate_m_s = geometry.rate_mm_s / _MM_PER_M
-        on_law = [j for j in joints
-                  if abs(s_dot_m_s.get(j[1], math.nan) - rate_m_s) <= 1e-9 * abs(rate_m_s)]
-        if not on_law:
-            raise ReferenceDataError(f'{source}: no {_JOINTS_TOPIC} message solved at the '
-                                     f'config rate {geometry.rate_mm_s:g} mm/s')
-        joints = on_law
-    return table_from_messages(str(source), geometry, joints, lengths)
-
-
-def table_from_messages(source: str, geometry: Geometry, joints: Sequence[tuple[int, float, Any]],
-                        lengths: Sequence[tuple[int, float]]) -> ReferenceTable:
-    """Build a reference table from decoded messages (see :func:`read_reference_bag`).
-
-    Parameters
-    ----------
-    joints : sequence of (log_time_ns, stamp_s, MultiDOFJointTrajectory)
-        The ``mechanism/joints`` messages, in log-time order.
-    lengths : sequence of (log_time_ns, length_m)
-        The ``actuator/length`` messages, in log-time order.
-    """
-    if lengths:
-        times = np.array([t for t, _ in lengths])
-        index = np.searchsorted(times, [t for t, _, _ in joints], side='right') - 1
-        keep = index >= 0                       # joints solved before any length are dropped
-        s_mm = np.full(len(joints), np.nan)
-        s_mm[keep] = np.array([lengths[i][1] for i in index[keep]]) * _MM_PER_M
-        # The first stroke only: each kept length beyond every earlier one (holds, returns
-        # and later cycles would make the law's instants repeat).
-        direction = math.copysign(1.0, geometry.rate_mm_s)
-        reach = -math.inf
-        for i in np.flatnonzero(keep):
-            if direction * s_mm[i] > reach:
-                reach = direction * s_mm[i]
-            else:
-                keep[i] = False
-        t_s = (s_mm[keep] - geometry.s0_mm) / geometry.rate_mm_s
-        msgs = [m for (_, _, m), k in zip(joints, keep, strict=True) if k]
-        if not msgs:
-            raise ReferenceDataError(f'{source}: every {_JOINTS_TOPIC} message precedes the '
-                                     f'first {_LENGTH_TOPIC} message')
-    else:
-        stamps = np.array([stamp for _, stamp, _ in joints])
-        t_s = stamps - stamps[0]
-        msgs = [m for _, _, m in joints]
-    n = len(msgs)
-    cols = {(p, q): np.full(n, np.nan) for p in MOBILE_JOINTS for q in QUANTITIES}
-    seen: set[str] = set()
-    for i, msg in enumerate(msgs):
-        if not msg.points:
-            continue
-        point = msg.points[0]
-        for j, name in enumerate(msg.joint_names):
-            if name not in MOBILE_JOINTS:
-                continue
-            seen.add(name)
-            if j < len(point.transforms):
-                tr = point.transforms[j].translation
-                cols[(name, 'x')][i] = tr.x * _MM_PER_M
-                cols[(name, 'y')][i] = tr.y * _MM_PER_M
-            if j < len(point.velocities):
-                lin = point.velocities[j].linear
-                cols[(name, 'v')][i] = math.hypot(lin.x, lin.y) * _MM_PER_M
-            if j < len(point.accelerations):
-                lin = point.accelerations[j].linear
-                cols[(name, 'a')][i] = math.hypot(lin.x, lin.y) * _MM_PER_M
-    series = {key: ReferenceSeries(values, np.isfinite(values))
-              for key, values in cols.items() if key[0] in seen and np.any(np.isfinite(values))}
-    return ReferenceTable(source, t_s, series)
-
-
-def read_reference(path: str | os.PathLike[str], geometry: Geometry) -> ReferenceTable:
-    """Read a reference CSV, rosbag2 directory or .mcap file."""
-    if is_recording(path):
-        return read_reference_bag(path, geometry)
-    return read_reference_csv(path)
-
-
-# -- Report ----------------------------------------------------------------------------------
-
-def _fmt(value: float | None, digits: int) -> str:
-    return '-' if value is None else f'{value:.{digits}f}'
-
-
-def _excluded_note(name: str, item: QuantityComparison, offset: int) -> str:
-    gone = item.missing_t_s
-    where = ', '.join(f'{t:.3f}' for t in gone[:3]) + (', ...' if gone.size > 3 else '')
-    text = f'{name}: {item.excluded} of {item.t_s.size} instants not compared'
-    parts = []
-    if gone.size:
-        parts.append(f'{gone.size} empty/null/NaN reference cell(s) at t = {where} s')
-    if item.quantity == 'v' and offset:
-        parts.append(f'velocity offset {offset}')
-    return text + (f' ({"; ".join(parts)})' if parts else '')
-
-
-def format_comparison(comparison: Comparison) -> str:
-    """Return the readable report: a table in the style of Table 3, then notes."""
-    c = comparison
-    lines = [f'Cross-verification against {c.source} (Section 2.3, Table 3): {c.samples} '
-             f'reference instants, t = {c.t_s[0]:.3f}-{c.t_s[-1]:.3f} s']
-    search = c.velocity_offset
-    if search.joint is not None:
-        how = f'auto, by the velocity RMSE of joint {search.joint}' if search.auto else 'given'
-        line = f'Velocity column offset: {search.offset} sample(s) ({how})'
-        before, after = search.rmse_before_mm_s, search.rmse_after_mm_s
-        if search.offset != 0 and before is not None and after is not None:
-            factor = f', factor {before / after:.1f}' if after > 0.0 else ''
-            line += (f'; RMSE of {search.joint} velocity {before:.3f} -> {after:.3f} mm/s'
-                     f'{factor}')
-        lines.append(line)
-    header = (f'{"Joint":<6}{"Quantity":<15}{"Unit":<7}{"N":>5}{"RMSE":>10}{"e_max":>10}'
-              f'{"max eps_i %":>13}{"mean eps_i %":>14}{"mean eps~ %":>13}{"max eps~ %":>12}')
-    lines += ['', header, '-' * len(header)]
-    notes = []
-    for item in c.quantities:
-        m = item.metrics
-        lines.append(
-            f'{item.joint:<6}{LABELS[item.quantity]:<15}{item.unit:<7}{m.samples:>5}'
-            f'{m.rmse:>10.3f}{m.emax:>10.3f}{_fmt(m.max_local_pct, 2):>13}'
-            f'{_fmt(m.mean_local_pct, 3):>14}{_fmt(m.mean_norm_pct, 3):>13}'
-            f'{_fmt(m.max_norm_pct, 2):>12}')
-        name = f'{item.joint} {LABELS[item.quantity]}'
-        if item.excluded:
-            notes.append(_excluded_note(name, item, c.velocity_offset.offset))
-        if m.max_local_pct is not None and m.max_norm_pct is not None \
-                and m.q_an_max_local is not None and m.max_local_pct > 10.0 * m.max_norm_pct:
-            notes.append(f'{name}: max eps_i {m.max_local_pct:.2f} % at t = '
-                         f'{m.t_max_local_s:.3f} s, where |q_an| = {abs(m.q_an_max_local):.3g} '
-                         f'{item.unit} is {100 * abs(m.q_an_max_local) / m.amplitude:.2g} % of '
-                         'the amplitude: Eq. 32 is ill-conditioned near zero (Section 3.3)')
-        if m.local_excluded:
-            notes.append(f'{name}: {m.local_excluded} sample(s) with |q_an| <= {LOCAL_FLOOR:g} '
-                         'x amplitude have no local error eps_i')
-    for joint, mode in c.velocity_mode.items():
-        if mode == 'tangent':
-            notes.append(f'{joint} velocity: the reference is signed; compared with the model '
-                         f'velocity along the tangent of its path about {_PIVOT[joint]} '
-                         f'(sign {c.velocity_sign.get(joint, 1.0):+.0f})')
-        elif mode == 'abs':
-            notes.append(f'{joint} velocity: |v| compared on both sides (--abs-velocity)')
-    lines += ['', 'eps_i: local error, Eq. 32 (max and mean); eps~: normalised by the amplitude '
-              'max |q_an|, Eq. 33']
-    lines += [f'note: {note}' for note in notes]
-    return '\n'.join(lines)
-
-
-# -- Command line ----------------------------------------------------------------------------
-
-def parse_joints(text: str) -> tuple[str, ...]:
-    """Parse ``--joints B,H,F``."""
-    names = tuple(name.strip() for name in text.split(',') if name.strip())
-    if not names:
-        raise ReferenceDataError(f'--joints: expected joint names such as B,H,F, got {text!r}')
-    for name in names:
-        if name not in MOBILE_JOINTS:
-            raise ReferenceDataError(f'--joints: unknown joint {name!r} '
-                                     f'(expected some of {",".join(MOBILE_JOINTS)})')
-    return names
-
-
-def parse_velocity_offset(text: str) -> int | str:
-    """Parse ``--velocity-offset auto|N``."""
-    if text.strip().lower() == 'auto':
-        return 'auto'
-    try:
-        return int(text)
-    except ValueError:
-        raise ReferenceDataError(f'--velocity-offset: expected auto or a whole number of '
-                                 f'samples, got {text!r}') from None
-
-
-def cmd_compare(args: argparse.Namespace) -> int:
-    """Run ``gear-kinematics compare``."""
-    joints = parse_joints(args.joints) if args.joints is not None else None
-    offset = parse_velocity_offset(args.velocity_offset)
-    geometry = load_geometry(args.config)
-    table = read_reference(args.reference, geometry)
-    comparison = compare_reference(geometry, table, joints=joints,
-                                   abs_velocity=args.abs_velocity, velocity_offset=offset)
-    if args.json:
-        print(json.dumps(comparison.json_dict()))
-        for item in comparison.quantities:
-            if item.excluded:
-                name = f'{item.joint} {LABELS[item.quantity]}'
-                print(f'note: {_excluded_note(name, item, comparison.velocity_offset.offset)}',
-                      file=sys.stderr)
-    else:
-        print(format_comparison(comparison))
-    return 0
-
-
-def add_compare_parser(sub: Any, config_help: str) -> None:
-    """Register ``compare`` on the subparsers of :func:`gear_kinematics.cli.main.build_parser`."""
-    parser = sub.add_parser(
-        'compare', help='cross-verify against an external solver (Section 3.3, Table 3)',
-        description='Compare the model, evaluated at the reference instants, with a reference '
-        'CSV (t_s and P_x_mm, P_y_mm, P_v_mm_s, P_a_mm_s2 columns) or a recording: RMSE, e_max '
-        'and the local and amplitude-normalised errors of Eqs. 30-33.')
-    parser.add_argument('--reference', metavar='F.csv', required=True,
-                        help='reference CSV, rosbag2 directory or .mcap file')
-    parser.add_argument('--config', metavar='F', help=config_help)
-    parser.add_argument('--joints', metavar='B,H,F',
-                        help='joints to compare (default: B, H and F, those the reference has)')
-    parser.add_argument('--abs-velocity', action='store_true',
-                        help='compare speeds |v| on both sides, as the paper does with GIM')
-    parser.add_argument('--velocity-offset', metavar='auto|N', default='auto',
-                        help='row offset of the reference velocity columns; auto (default) '
-                        f'finds it in -{OFFSET_SEARCH}..{OFFSET_SEARCH} by the RMSE of joint B')
-    parser.add_argument('--json', action='store_true', help='print one JSON object')
-    parser.set_defaults(func=cmd_compare)
+__all__ = [
+    'Comparison', 'DEFAULT_JOINTS', 'LABELS', 'LOCAL_FLOOR', 'METRIC_KEYS', 'Metrics',
+    'OFFSET_SEARCH', 'OffsetSearch', 'PIVOT', 'QUANTITIES', 'QuantityComparison',
+    'ReferenceSeries', 'ReferenceTable', 'UNITS', 'check_instants', 'compare_reference',
+    'error_metrics', 'shift_samples', 'tangential_velocity_mm_s',
+]

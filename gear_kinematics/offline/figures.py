@@ -1,30 +1,30 @@
-"""The paper's figures as PNG files: `gear-kinematics plot` (Sections 3.1-3.4).
+"""The paper's figures as PNG files (Sections 3.1-3.4): the one module that uses matplotlib.
 
 Figures 7, 8, 9 and 11 come from the model alone, over the 500 stations of Table 2; with a
-reference (a CSV export or a recording, see :mod:`gear_kinematics.offline.compare`) Figures 13-15
-overlay it on the model for the joints B, H and F, with the deviations below; the design
-domain of Section 3.4 is :func:`gear_kinematics.offline.plots.plot_dyad_domain`. matplotlib
-is imported inside the functions, with the Agg backend, so the rest of the package never needs it.
+reference (a CSV export or a recording, see :mod:`gear_kinematics.offline.reference`) Figures
+13-15 overlay it on the model for the joints B, H and F, with the deviations below; the design
+domain of Section 3.4 is :func:`plot_dyad_domain`. matplotlib is imported inside the
+functions, with the Agg backend, so importing this module (or any other) never needs it. The
+command is :mod:`gear_kinematics.cli.plot`.
 """
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Sequence
 from dataclasses import dataclass
+import math
 import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from gear_kinematics.errors import GearKinematicsError
-from gear_kinematics.model.config import load_geometry
-from gear_kinematics.model.dyad import analyse_dyad, interior_angle_deg
+from gear_kinematics.errors import PlotError
+from gear_kinematics.model.dyad import admissible, analyse_dyad, DyadReport, interior_angle_deg
 from gear_kinematics.model.geometry import Geometry
 from gear_kinematics.model.kinematics import solve, unwrap_deg
 from gear_kinematics.model.sweep import stroke_sweep, Sweep
-from gear_kinematics.model.topology import MOBILE_JOINTS
+from gear_kinematics.model.topology import FIXED_JOINTS, links_of, MOBILE_JOINTS
 from gear_kinematics.offline import compare
 from gear_kinematics.offline.compare import Comparison
 
@@ -32,18 +32,9 @@ from gear_kinematics.offline.compare import Comparison
 STATIONS = 500
 #: The joints compared in Figures 13-15.
 COMPARED_JOINTS = ('B', 'H', 'F')
-#: The links of the skeleton (Figure 8), by kind.
-ACTUATOR_LINKS = (('A', 'B'),)
-BLOCK_LINKS = (('B', 'C'), ('C', 'D'), ('C', 'I'), ('J', 'E'), ('E', 'F'), ('K', 'L'))
-DYAD_LINKS = (('G', 'H'), ('H', 'I'))
-FIXED_JOINTS = ('A', 'C', 'G')
 _DPI = 120
 _REF_MARKERS = ('o', 's', '^', 'D')
 _REF_COLOURS = ('tab:orange', 'tab:green', 'tab:purple', 'tab:brown')
-
-
-class PlotError(GearKinematicsError):
-    """A figure that cannot be written."""
 
 
 @dataclass(frozen=True)
@@ -120,9 +111,9 @@ def plot_skeleton(geometry: Geometry, path: Path) -> Path:
     for k, (ax, title) in enumerate(zip(axes, titles, strict=True)):
         pts = {**fixed, **{p: tuple(sol.position[p][k]) for p in MOBILE_JOINTS}}
         for links, colour, width, label in (
-                (ACTUATOR_LINKS, 'tab:red', 5.0, 'actuator AB'),
-                (BLOCK_LINKS, 'tab:blue', 2.5, 'rigid block BC-CD-CI-JE-EF-KL'),
-                (DYAD_LINKS, 'tab:green', 2.5, 'guiding dyad GH-HI')):
+                (links_of('actuator'), 'tab:red', 5.0, 'actuator AB'),
+                (links_of('block'), 'tab:blue', 2.5, 'rigid block BC-CD-CI-JE-EF-KL'),
+                (links_of('dyad'), 'tab:green', 2.5, 'guiding dyad GH-HI')):
             for a, b in links:
                 ax.plot([pts[a][0], pts[b][0]], [pts[a][1], pts[b][1]], color=colour,
                         linewidth=width, solid_capstyle='round')
@@ -280,6 +271,50 @@ def plot_compared_quantity(sweep: Sweep, geometry: Geometry, comparisons: Sequen
     return _save(fig, path)
 
 
+def plot_dyad_domain(report: DyadReport, path: str | os.PathLike[str]) -> None:
+    """Draw the admissible (g, h) domain of the guiding dyad (Section 3.4, Eqs. 34-38).
+
+    The boundaries are the stretch and fold dead centres (Eqs. 34, 35) and the gamma_min
+    transmission-angle limits (Eqs. 36, 37); the analysed and the corrective pairs are marked.
+    """
+    plt = _pyplot()
+    d_max, d_min, gamma = report.d2_max_mm, report.d2_min_mm, report.gamma_min_deg
+    # From zero to past the stretch boundary, so all four boundaries of Eqs. 34-37 show.
+    top = 1.15 * max(d_max, report.g_mm, report.h_mm, report.corrective_g_mm)
+    g = np.linspace(1e-3, top, 800)
+    gg, hh = np.meshgrid(g, g)
+    c = math.cos(math.radians(gamma))
+    fig, ax = plt.subplots(figsize=(7.0, 6.0), dpi=120)
+    ax.contourf(gg, hh, admissible(gg, hh, d_max, d_min, gamma).astype(float),
+                levels=[0.5, 1.5], colors=['#cfe8cf'])
+    lines = [
+        (gg + hh - d_max, 'tab:red', '-', f'stretch dead centre g + h = {d_max:.2f} mm'),
+        (np.abs(gg - hh) - d_min, 'tab:purple', '-', f'fold dead centre |g - h| = {d_min:.2f} mm'),
+        (gg ** 2 + hh ** 2 + 2 * gg * hh * c - d_max ** 2, 'tab:orange', '--',
+         f'mu_H = 180 - {gamma:g} deg at max d2 (Eq. 36)'),
+        (gg ** 2 + hh ** 2 - 2 * gg * hh * c - d_min ** 2, 'tab:blue', '--',
+         f'mu_H = {gamma:g} deg at min d2 (Eq. 37)'),
+    ]
+    for field, colour, style, label in lines:
+        ax.contour(gg, hh, field, levels=[0.0], colors=[colour], linestyles=[style])
+        ax.plot([], [], color=colour, linestyle=style, label=label)
+    ax.plot(report.g_mm, report.h_mm, 'ko', label=f'analysed pair ({report.g_mm:.2f}, '
+            f'{report.h_mm:.2f}) mm')
+    ax.plot(report.corrective_g_mm, report.corrective_h_mm, 'g*', markersize=12,
+            label=f'corrective pair ({report.corrective_g_mm:.2f}, '
+            f'{report.corrective_h_mm:.2f}) mm')
+    ax.fill_between([], [], color='#cfe8cf', label='admissible (Eqs. 34-37)')
+    ax.set_xlabel('g = GH [mm]')
+    ax.set_ylabel('h = HI [mm]')
+    ax.set_title(f'Guiding dyad design domain, gamma_min = {gamma:g} deg')
+    ax.set_aspect('equal')
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='lower left', fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def write_figures(geometry: Geometry, out_dir: str | os.PathLike[str],
                   comparisons: Sequence[Comparison] = ()) -> Figures:
     """Write every figure into ``out_dir`` (created if needed) and return the paths.
@@ -295,8 +330,6 @@ def write_figures(geometry: Geometry, out_dir: str | os.PathLike[str],
         (:func:`gear_kinematics.offline.compare.compare_reference`);
         with any, Figures 13-15 are drawn too.
     """
-    from gear_kinematics.offline.plots import plot_dyad_domain
-
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -323,33 +356,3 @@ def write_figures(geometry: Geometry, out_dir: str | os.PathLike[str],
                 paths.append(plot_compared_quantity(sweep, geometry, comparisons, quantity,
                                                     out / name))
     return Figures(tuple(paths))
-
-
-def cmd_plot(args: argparse.Namespace) -> int:
-    """Run ``gear-kinematics plot``."""
-    geometry = load_geometry(args.config)
-    tables = []
-    if args.reference is not None:
-        tables.append(compare.read_reference(args.reference, geometry))
-    if args.bag is not None:
-        tables.append(compare.read_reference_bag(args.bag, geometry))
-    # The default joints of compare are B, H and F, those of Figures 13-15.
-    comparisons = [compare.compare_reference(geometry, table) for table in tables]
-    for path in write_figures(geometry, args.out, comparisons).paths:
-        print(path)
-    return 0
-
-
-def add_plot_parser(sub: Any, config_help: str) -> None:
-    """Register ``plot`` on the subparsers of :func:`gear_kinematics.cli.main.build_parser`."""
-    parser = sub.add_parser(
-        'plot', help='draw the figures of the paper as PNG files',
-        description='Figures 7, 8, 9 and 11 and the dyad design domain from the model; with a '
-        'reference CSV or a recording, Figures 13-15 compare it with the model (joints B, H, '
-        'F; velocity offset found automatically, as in compare).')
-    parser.add_argument('--out', metavar='DIR', required=True, help='directory of the PNGs')
-    parser.add_argument('--config', metavar='F', help=config_help)
-    parser.add_argument('--reference', metavar='F.csv',
-                        help='reference CSV (or recording) to compare with the model')
-    parser.add_argument('--bag', metavar='BAG', help='recording (rosbag2 directory or .mcap)')
-    parser.set_defaults(func=cmd_plot)

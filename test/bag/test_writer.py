@@ -39,9 +39,11 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 import yaml
 
-from gear_kinematics.bag import bagfile
+from gear_kinematics.bag import metadata
+from gear_kinematics.bag.recover import recover
 from gear_kinematics.bag.writer import Recorder, TopicSpec
 from gear_kinematics.errors import RecorderError
+from gear_kinematics.wire.msgdefs import message_definition
 
 HERE = Path(__file__).resolve().parent
 VENV_BIN = Path(sys.executable).parent
@@ -277,8 +279,13 @@ def test_cdr_is_exactly_as_long_as_its_content(tmp_path):
                 assert len(theirs) >= len(raw)
 
 
-def test_rclpy_serialize_message_appends_stray_bytes_and_write_trims_them(tmp_path):
-    """The finding: rclpy's JointState CDR with an empty sequence is too long; raw CDR is cut."""
+def test_rclpy_serialize_message_appends_stray_bytes_and_raw_bytes_are_written_as_given(
+        tmp_path):
+    """The finding: rclpy's JointState CDR with an empty sequence is 4 bytes too long.
+
+    So the recorder serializes objects itself, exactly; raw CDR given to write() is recorded
+    unchanged (the caller owns its length).
+    """
     msg = joint_state(0)  # effort = []
     raw = bytes(serialize_message(msg))
     with AnyReader([_bag_of(tmp_path / 'a', 'joint_states', msg)]) as reader:
@@ -287,11 +294,21 @@ def test_rclpy_serialize_message_appends_stray_bytes_and_write_trims_them(tmp_pa
         with pytest.raises(Exception, match='size mismatch'):
             reader.typestore.deserialize_cdr(raw, connection.msgtype)
     assert len(raw) == exact + 4  # the rmw's estimate, not the serialized length
-    # The same bytes given to write() are cut to the length their content defines.
-    with AnyReader([_bag_of(tmp_path / 'b', 'joint_states', raw)]) as reader:
+    # Exact bytes, as a memoryview of a buffer the caller then reuses: recorded as they were.
+    buffer = bytearray(ours)
+    with AnyReader([_bag_of(tmp_path / 'b', 'joint_states', memoryview(buffer))]) as reader:
+        buffer[:] = bytes(len(buffer))
         (connection, _, recorded), = reader.messages()
-        assert recorded == raw[:exact]
+        assert recorded == ours
         assert_same(msg, reader.deserialize(recorded, connection.msgtype))
+    # The too-long bytes too: written unchanged, not cut (mcap's reader returns them whole).
+    with open(_bag_of(tmp_path / 'c', 'joint_states', raw) / 'c_0.mcap', 'rb') as stream:
+        (_, _, message), = make_reader(stream).iter_messages()
+    assert message.data == raw
+    # Bytes without a CDR encapsulation header are refused, counted and named.
+    with Recorder(tmp_path / 'd', topics=[TOPICS[1]]) as recorder:
+        assert recorder.write('joint_states', b'\xff\xff\x00\x00', T0_NS) is False
+    assert 'not CDR' in recorder.error and recorder.stats.dropped == 1
 
 
 def _bag_of(directory, topic, message):
@@ -310,10 +327,10 @@ def test_schema_is_rosbag2s_complete_definition():
     expected = (msg_text('sensor_msgs', 'JointState')
                 + rule + 'MSG: std_msgs/Header\n' + msg_text('std_msgs', 'Header')
                 + rule + 'MSG: builtin_interfaces/Time\n' + msg_text('builtin_interfaces', 'Time'))
-    assert bagfile.message_definition('sensor_msgs/msg/JointState') == expected
+    assert message_definition('sensor_msgs/msg/JointState') == expected
     # MarkerArray: depth first, each dependency once, in sorted order per level.
     sections = [line[5:] for line in
-                bagfile.message_definition('visualization_msgs/msg/MarkerArray').splitlines()
+                message_definition('visualization_msgs/msg/MarkerArray').splitlines()
                 if line.startswith('MSG: ')]
     assert sections == [
         'visualization_msgs/Marker', 'builtin_interfaces/Duration', 'geometry_msgs/Point',
@@ -378,7 +395,7 @@ def test_metadata_and_mcap_records_are_what_rosbag2_jazzy_writes(tmp_path, stric
                 'offered_qos_profiles']
             assert channel.metadata['topic_type_hash'] == meta['type_description_hash']
         for schema in summary.schemas.values():
-            assert schema.data.decode() == bagfile.message_definition(schema.name)
+            assert schema.data.decode() == message_definition(schema.name)
         (record_,) = [m for m in reader.iter_metadata() if m.name == 'rosbag2'][-1:]
         inner = yaml.safe_load(record_.metadata['serialized_metadata'])
         assert inner['version'] == 9 and inner['message_count'] == total
@@ -403,15 +420,15 @@ def test_lz4_chunks_read_back(tmp_path, strict):
 
 def test_qos_from_rclpy_profile_and_mapping():
     """An rclpy QoSProfile and a plain mapping give the same recorded profile."""
-    from_rclpy = bagfile.offered_qos(LATCHED)
-    from_mapping = bagfile.offered_qos({'depth': 1, 'durability': 'transient_local'})
+    from_rclpy = metadata.offered_qos(LATCHED)
+    from_mapping = metadata.offered_qos({'depth': 1, 'durability': 'transient_local'})
     assert from_rclpy == from_mapping
     assert from_rclpy.as_dict()['liveliness'] == 'automatic'  # system default, as Fast DDS
-    assert bagfile.offered_qos(QoSProfile(depth=10)) == bagfile.OfferedQos()
+    assert metadata.offered_qos(QoSProfile(depth=10)) == metadata.OfferedQos()
     with pytest.raises(RecorderError, match="unknown QoS key 'durabilty'"):
-        bagfile.offered_qos({'durabilty': 'volatile'})
+        metadata.offered_qos({'durabilty': 'volatile'})
     with pytest.raises(RecorderError, match='reliability'):
-        bagfile.offered_qos({'reliability': 'sometimes'})
+        metadata.offered_qos({'reliability': 'sometimes'})
 
 
 # --- crashes and recovery ----------------------------------------------------------------
@@ -491,12 +508,12 @@ def test_recover_a_file_cut_anywhere(tmp_path, keep):
     readable = stream_messages(path)
     assert 0 < len(readable) <= 1800
 
-    recovery = bagfile.recover(bag)
+    recovery = recover(bag)
     assert recovery.message_count == len(readable)
     assert recovery.files[0].backup.read_bytes() == data[:int(len(data) * keep)]
     _assert_complete(bag, 'bag_0.mcap', readable)
     # Again on the now complete file: the same messages, and the first original is kept.
-    again = bagfile.recover(bag)
+    again = recover(bag)
     assert again.files[0].was_complete and again.message_count == len(readable)
     assert recovery.files[0].backup.read_bytes() == data[:int(len(data) * keep)]
 
@@ -510,7 +527,7 @@ def test_recover_zero_filled_tail_after_power_loss(tmp_path):
     path.write_bytes(data[:cut] + bytes(len(data) - cut))
     readable = stream_messages(path)
     assert 0 < len(readable) < 1800
-    recovery = bagfile.recover(bag, keep_original=False)
+    recovery = recover(bag, keep_original=False)
     assert recovery.files[0].backup is None and not list(bag.glob('*.orig'))
     assert recovery.message_count == len(readable)
     _assert_complete(bag, 'bag_0.mcap', readable)
@@ -524,9 +541,9 @@ def _ros1_mcap(path):
 
 
 @pytest.mark.parametrize('setup, reason', [
-    (lambda d: None, 'no such directory'),
+    (lambda d: None, 'no such file or directory'),
     (lambda d: d.mkdir(), 'holds no .mcap file'),
-    (lambda d: (d.mkdir(), (d / 'x.mcap').write_bytes(b'not mcap')), 'x.mcap is not an MCAP'),
+    (lambda d: (d.mkdir(), (d / 'x.mcap').write_bytes(b'not mcap')), 'x.mcap: not an MCAP file'),
     (lambda d: (d.mkdir(), _ros1_mcap(d / 'x.mcap')), "profile 'ros1'"),
 ])
 def test_recover_on_a_directory_that_is_not_a_bag_is_one_line_and_exit_2(tmp_path, setup,
@@ -586,7 +603,7 @@ def test_full_disk_is_an_error_not_an_exception(tmp_path):
     assert report['dropped'] > 0
     assert report['written'] + report['dropped'] == 4000
     readable = stream_messages(bag / 'full_0.mcap')
-    assert bagfile.recover(bag).message_count == len(readable) > 0
+    assert recover(bag).message_count == len(readable) > 0
     _assert_complete(bag, 'full_0.mcap', readable)
 
 
@@ -684,6 +701,6 @@ def test_stats_and_streaming_visibility_within_the_flush_interval(tmp_path):
 
 def test_recorder_does_not_import_rclpy():
     """Layering: only the node imports rclpy; the recorder takes its messages by attribute."""
-    code = ('import sys, gear_kinematics.bag.writer, gear_kinematics.bag.bagfile; '
+    code = ('import sys, gear_kinematics.bag.writer, gear_kinematics.bag.recover; '
             'sys.exit(any(m.split(".")[0] == "rclpy" for m in sys.modules))')
     assert subprocess.run([sys.executable, '-c', code], timeout=60).returncode == 0

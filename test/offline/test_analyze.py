@@ -27,8 +27,9 @@ from gear_kinematics.cli.main import main
 from gear_kinematics.model.actuator import StrokeLaw
 from gear_kinematics.model.dyad import interior_angle_deg
 from gear_kinematics.offline import analyze
+from gear_kinematics.offline.recording import read_recording
 from gear_kinematics.ros import diagnostics as health
-from gear_kinematics.wire.si import JOINT_NAMES, M_PER_MM, state_si
+from gear_kinematics.wire.si import JOINT_NAMES, joint_states_si, M_PER_MM, state_si
 
 GEOMETRY = gk.load_geometry()
 STORE = get_typestore(Stores.ROS2_JAZZY)
@@ -487,15 +488,19 @@ def test_positions_do_not_depend_on_s_dot() -> None:
     assert np.array_equal(slow.mu_H_deg, fast.mu_H_deg)
 
 
-def test_joint_positions_si_is_si_lower_pairs_vectorised() -> None:
-    """The vectorised joint_states positions against the node's scalar conversion."""
+def test_joint_states_si_is_si_lower_pairs_vectorised() -> None:
+    """The vectorised joint_states (what analyze compares with) against the node's scalar path.
+
+    Both come from the topology's lower pairs (Section 2.1 directions of Table 2).
+    """
     rng = np.random.default_rng(7)
     s = np.concatenate([GEOMETRY.s_at(rng.uniform(0.0, 8.0, 200)),
                         [GEOMETRY.s0_mm, GEOMETRY.s_end_mm]])
-    fast = analyze.joint_positions_si(gk.solve(GEOMETRY, s, GEOMETRY.rate_mm_s))
-    slow = np.array([state_si(gk.solve(GEOMETRY, float(x), GEOMETRY.rate_mm_s, 0.0)
-                              ).joint_position for x in s])
-    assert np.max(np.abs(fast - slow)) < 1e-12
+    positions, velocities = joint_states_si(gk.solve(GEOMETRY, s, GEOMETRY.rate_mm_s))
+    scalar = [state_si(gk.solve(GEOMETRY, float(x), GEOMETRY.rate_mm_s, 0.0)) for x in s]
+    assert positions.shape == velocities.shape == (s.size, len(JOINT_NAMES))
+    assert np.max(np.abs(positions - [st.joint_position for st in scalar])) < 1e-12
+    assert np.max(np.abs(velocities - [st.joint_velocity for st in scalar])) < 1e-12
 
 
 def test_level_times_by_hand() -> None:
@@ -555,7 +560,7 @@ def test_bulk_decoding_matches_a_full_decode_with_irregular_messages(tmp_path: P
             msg = b'\x00\x00\x00\x00' + struct_be(msg.data)               # CDR_BE
         out.append((topic, type_name, log_ns, msg))
     path = write_mcap(tmp_path / 'irregular.mcap', out, chunk_size=16 * 1024)
-    recording = analyze.read_recording(path)
+    recording = read_recording(path)
     assert recording.decoding.generic > 0 and recording.decoding.bulk > 0
     reference = reference_decode(path)
 
@@ -589,38 +594,6 @@ def test_bulk_decoding_matches_a_full_decode_with_irregular_messages(tmp_path: P
 def struct_be(value: float) -> bytes:
     import struct
     return struct.pack('>d', value)
-
-
-def test_cdr_layout_against_rosbags() -> None:
-    """Offsets found by the walker hold the values rosbags serialized there."""
-    state = state_si(gk.solve(GEOMETRY, GEOMETRY.s0_mm + 50.0, GEOMETRY.rate_mm_s, 0.0))
-    msg = joint_state_msg(T0_NS + 123, state.joint_position, state.joint_velocity)
-    data = bytes(STORE.serialize_cdr(msg, JOINT_STATE))
-    layout = analyze.cdr_layout(STORE.fielddefs, JOINT_STATE, data)
-    # Encapsulation 4, stamp 8, frame_id 4 + 10 ('gear_base' and NUL), then the names.
-    assert layout.fields[('header', 'stamp', 'sec')] == (4, '<i4', 1)
-    assert layout.fields[('header', 'stamp', 'nanosec')] == (8, '<u4', 1)
-    assert layout.strings[('header', 'frame_id')] == 'gear_base'
-    assert [layout.strings[('name', i)] for i in range(7)] == list(JOINT_NAMES)
-    offset, dtype, count = layout.fields[('position',)]
-    assert count == 7 and (offset - 4) % 8 == 0
-    assert np.frombuffer(data, dtype, count, offset).tolist() == state.joint_position
-    offset, dtype, count = layout.fields[('velocity',)]
-    assert np.frombuffer(data, dtype, count, offset).tolist() == state.joint_velocity
-    assert layout.fields[('effort',)][2] == 0 and layout.end == len(data)
-    # Float64: the value sits right after the header (offset 0 of the body is 8-aligned).
-    assert analyze.cdr_layout(STORE.fielddefs, FLOAT64, bytes(STORE.serialize_cdr(
-        length_msg(0.5), FLOAT64))).fields[('data',)] == (4, '<f8', 1)
-    joints = joints_msg(T0_NS, state.position_m)
-    data = bytes(STORE.serialize_cdr(joints, JOINTS))
-    layout = analyze.cdr_layout(STORE.fielddefs, JOINTS, data)
-    for i, (x, y) in enumerate(state.position_m):
-        base = ('points', 0, 'transforms', i, 'translation')
-        for axis, value in (('x', x), ('y', y)):
-            offset, dtype, _ = layout.fields[base + (axis,)]
-            assert np.frombuffer(data, dtype, 1, offset)[0] == value
-    with pytest.raises(analyze.IrregularPayloadError):
-        analyze.cdr_layout(STORE.fielddefs, JOINTS, data[:200])
 
 
 def test_unchunked_file_is_streamed(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

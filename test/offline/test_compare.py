@@ -15,9 +15,15 @@ import numpy as np
 import pytest
 
 import gear_kinematics as gk
+from gear_kinematics.cli.compare import format_comparison
 from gear_kinematics.cli.main import main
 from gear_kinematics.offline import compare
-from gear_kinematics.offline.compare import ReferenceSeries, ReferenceTable
+from gear_kinematics.offline.reference import (
+    read_reference_bag,
+    read_reference_csv,
+    ReferenceSeries,
+    ReferenceTable,
+)
 
 GEOMETRY = gk.load_geometry()
 T_S = np.linspace(0.0, 8.0, 121)           # Table 2: GIM, 121 points over T = 8 s
@@ -226,12 +232,12 @@ def test_missing_cells_are_excluded_and_reported(tmp_path: Path) -> None:
     text = path.read_text().splitlines()
     text[52] = text[52].replace(',,', ',nan,', 1)               # 'nan' spelled out too
     path.write_text('\n'.join(text) + '\n')
-    result = compare.compare_reference(GEOMETRY, compare.read_reference_csv(path))
+    result = compare.compare_reference(GEOMETRY, read_reference_csv(path))
     item = result.get('H', 'x')
     assert item.metrics.samples == 119
     assert list(item.missing_t_s) == pytest.approx([T_S[10], T_S[50]])
     assert item.metrics.rmse == pytest.approx(0.2)
-    report = compare.format_comparison(result)
+    report = format_comparison(result)
     assert 'H position, X: 2 of 121 instants not compared' in report
 
 
@@ -378,7 +384,7 @@ def test_bag_reference_round_trip(tmp_path: Path, capsys: pytest.CaptureFixture[
     bag.mkdir()
     t_s = np.linspace(0.0, 8.0, 41)
     write_bag(bag / 'rec_0.mcap', t_s, lead_joints=2)
-    ref = compare.read_reference_bag(bag, GEOMETRY)
+    ref = read_reference_bag(bag, GEOMETRY)
     assert ref.joints == gk.MOBILE_JOINTS
     assert ref.t_s == pytest.approx(t_s[2:], abs=1e-9)    # joints before any length dropped
     result = compare.compare_reference(GEOMETRY, ref, joints=list(gk.MOBILE_JOINTS))
@@ -396,6 +402,6 @@ def test_bag_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     (tmp_path / 'empty').mkdir()
     (tmp_path / 'broken.mcap').write_bytes(b'not an mcap file')
     for target, message in ((tmp_path / 'empty', 'no .mcap file'),
-                            (tmp_path / 'broken.mcap', 'cannot decode the recording')):
+                            (tmp_path / 'broken.mcap', 'not an MCAP file')):
         code, _, err = run(['compare', '--reference', str(target)], capsys)
         assert code == 2 and len(err.splitlines()) == 1 and message in err

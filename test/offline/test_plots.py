@@ -13,8 +13,8 @@ import gear_kinematics as gk
 from gear_kinematics.cli.main import main
 from gear_kinematics.model.dyad import analyse_dyad
 from gear_kinematics.offline import compare, figures
-from gear_kinematics.offline.compare import ReferenceSeries, ReferenceTable
-from gear_kinematics.offline.plots import plot_dyad_domain
+from gear_kinematics.offline.figures import plot_dyad_domain
+from gear_kinematics.offline.reference import ReferenceSeries, ReferenceTable
 
 GEOMETRY = gk.load_geometry()
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
@@ -95,7 +95,7 @@ def test_cli_plot_bad_reference(tmp_path: Path, capsys: pytest.CaptureFixture[st
 
 
 def test_plot_dyad_domain_still_works(tmp_path: Path) -> None:
-    """plots.plot_dyad_domain (Section 3.4, Eqs. 34-38) is reused unchanged."""
+    """figures.plot_dyad_domain (Section 3.4, Eqs. 34-38), as `dyad --plot` draws it."""
     path = tmp_path / 'domain.png'
     plot_dyad_domain(analyse_dyad(GEOMETRY), path)
     assert_real_png(path)
@@ -104,6 +104,7 @@ def test_plot_dyad_domain_still_works(tmp_path: Path) -> None:
 def test_core_and_cli_do_not_import_matplotlib() -> None:
     """Layering (STYLE.md): matplotlib is imported only when a figure is drawn."""
     code = ('import sys, gear_kinematics.cli.main, gear_kinematics.offline.compare, '
-            'gear_kinematics.offline.figures; '
+            'gear_kinematics.offline.figures, gear_kinematics.offline.analyze; '
+            'gear_kinematics.cli.main.build_parser(); '
             'sys.exit("matplotlib" in sys.modules)')
     assert subprocess.run([sys.executable, '-c', code], check=False).returncode == 0

@@ -1,0 +1,432 @@
+"""Reading bags: the one bag-folder resolver and the one MCAP record walker.
+
+:func:`bag_files` turns what a user names (a rosbag2 directory, its ``metadata.yaml``, or a
+bare ``.mcap`` file) into the list of ``.mcap`` files, honouring ``metadata.yaml``.
+:func:`read_file` walks one file and feeds a :class:`RecordSink`: through the summary's chunk
+index when the file is complete, else by streaming the data section record by record up to
+the first record that cannot be read (a recording that was killed, cut, or zero-filled by a
+power loss). Chunks are decompressed and CRC-checked here and the records inside them parsed
+with mcap's public record classes; messages are handed on in batches (a chunk's worth), as
+offsets into the decompressed buffer, so a reader of a million messages pays a few numpy
+operations per chunk rather than Python objects per message (:meth:`MessageBatch.heads`).
+:func:`stream_records` is the streaming walk alone, which ``recover`` uses.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+import io
+import os
+from pathlib import Path
+import struct
+from typing import Any, BinaryIO, TypeVar
+import zlib
+
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import Attachment, Channel, Chunk, Header, Message, Metadata, Schema
+import numpy as np
+import numpy.typing as npt
+
+from gear_kinematics.bag.metadata import METADATA_FILE, read_bag_info, STORAGE_IDENTIFIER
+from gear_kinematics.errors import BagError, CorruptRecordError, one_line
+
+READ_INDEXED = 'indexed'
+READ_STREAMING = 'streaming'
+MCAP_MAGIC = b'\x89MCAP0\r\n'
+
+_RECORD_HEAD = struct.Struct('<BQ')
+_KNOWN_OPCODES = frozenset(int(op) for op in Opcode)
+_OP_PRIVATE = 0x80  # opcodes from here on are application records: skipped
+_MESSAGE_HEAD = 22  # channel id u16, sequence u32, log time u64, publish time u64
+_LOOSE_BYTES = 1 << 22  # messages outside chunks are batched up to this many bytes
+
+_S = TypeVar('_S', bound='RecordSink')
+
+
+# --- the resolver -------------------------------------------------------------------------
+
+def bag_files(path: str | os.PathLike[str], *, directory: bool = False) -> list[Path]:
+    """The ``.mcap`` files of a recording, in order.
+
+    Parameters
+    ----------
+    path : path
+        A rosbag2 directory (its ``metadata.yaml`` names the files; without a readable one,
+        every ``*.mcap`` in it, sorted), the ``metadata.yaml`` of one, or an ``.mcap`` file.
+    directory : bool
+        Accept a bag directory only (``recover`` rewrites the directory's metadata).
+
+    Raises
+    ------
+    BagError
+        One line naming why ``path`` is no MCAP recording: missing, not a bag, another
+        storage (sqlite3), or a file without the MCAP magic.
+    """
+    source = Path(path)
+    if source.is_file() and source.name == METADATA_FILE:
+        source = source.parent
+    if not source.exists():
+        raise BagError(f'{source}: no such file or directory')
+    if source.is_file() and not directory:
+        files = [source]
+    elif not source.is_dir():
+        raise BagError(f'{source}: not a bag: not a directory')
+    else:
+        files = _directory_files(source)
+    for file in files:
+        _check_magic(file)
+    return files
+
+
+def _directory_files(source: Path) -> list[Path]:
+    info = read_bag_info(source)
+    if info is not None and info.storage_identifier not in ('', STORAGE_IDENTIFIER):
+        raise BagError(f'{source}: a {info.storage_identifier} bag; only MCAP bags can be '
+                       'read (record with --storage mcap)')
+    names = info.relative_file_paths if info is not None else ()
+    files = [source / name for name in names if (source / name).is_file()]
+    if not files:
+        files = sorted(p for p in source.glob('*.mcap') if p.is_file())
+    if not files:
+        db3 = (' (sqlite3 bags are not supported: record with --storage mcap)'
+               if any(source.glob('*.db3')) else '')
+        raise BagError(f'{source}: not a bag: it holds no .mcap file{db3}')
+    return files
+
+
+def _check_magic(path: Path) -> None:
+    try:
+        with open(path, 'rb') as stream:
+            magic = stream.read(len(MCAP_MAGIC))
+    except OSError as exc:
+        raise BagError(f'cannot read {path}: {one_line(exc)}') from None
+    if magic != MCAP_MAGIC:
+        what = 'it is empty' if not magic else 'no MCAP magic at its start'
+        raise BagError(f'{path}: not an MCAP file ({what})')
+
+
+# --- what a walk feeds ----------------------------------------------------------------------
+
+@dataclass
+class MessageBatch:
+    """The message records of one chunk (or of a run of records outside chunks).
+
+    ``body`` and ``length`` are the offset in ``buffer`` and the length of each message
+    record's body (channel id, sequence, log and publish time, then the payload).
+    """
+
+    buffer: bytes
+    body: list[int] = field(default_factory=list)
+    length: list[int] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.body)
+
+    def heads(self) -> MessageHeads:
+        """The record heads of every message at once, as numpy arrays.
+
+        Raises
+        ------
+        CorruptRecordError
+            If a message record is shorter than its head.
+        """
+        buf = np.frombuffer(self.buffer, np.uint8)
+        body = np.asarray(self.body, dtype=np.intp)
+        length = np.asarray(self.length, dtype=np.intp)
+        if np.any(length < _MESSAGE_HEAD):
+            raise CorruptRecordError('a message record shorter than its header')
+        return MessageHeads(buf, _gather(buf, body, 0, '<u2').astype(np.intp),
+                            _gather(buf, body, 6, '<u8').astype(np.int64),
+                            body + _MESSAGE_HEAD, length - _MESSAGE_HEAD)
+
+    def records(self) -> list[Message]:
+        """The messages as mcap's :class:`~mcap.records.Message` records, in order."""
+        view = memoryview(self.buffer)
+        out = []
+        for body, length in zip(self.body, self.length, strict=True):
+            if length < _MESSAGE_HEAD:
+                raise CorruptRecordError('a message record shorter than its header')
+            out.append(Message.read(ReadDataStream(io.BytesIO(view[body:body + length])),
+                                    length))
+        return out
+
+
+@dataclass(frozen=True)
+class MessageHeads:
+    """Channel, log time and payload span of each message of a batch (:meth:`heads`).
+
+    ``buffer`` is the batch's buffer as uint8; payload i is
+    ``buffer[start[i]:start[i] + size[i]]``. Log times are ns.
+    """
+
+    buffer: npt.NDArray[np.uint8]
+    channel_id: npt.NDArray[np.intp]
+    log_time_ns: npt.NDArray[np.int64]
+    start: npt.NDArray[np.intp]
+    size: npt.NDArray[np.intp]
+
+
+def _gather(buf: npt.NDArray[np.uint8], offsets: npt.NDArray[np.intp], at: int,
+            dtype: str) -> npt.NDArray[Any]:
+    width = int(dtype[-1])
+    return np.ascontiguousarray(buf[offsets[:, None] + np.arange(at, at + width)]).view(
+        dtype)[:, 0]
+
+
+class RecordSink:
+    """What a walk feeds, record kind by record kind; every method does nothing by default.
+
+    Schemas and channels always arrive before the messages that use them. Metadata and
+    attachments come only from a streaming walk (they are never inside chunks).
+    """
+
+    def header(self, header: Header) -> None:
+        """The file's header record."""
+
+    def schema(self, schema: Schema) -> None:
+        """A schema record."""
+
+    def channel(self, channel: Channel) -> None:
+        """A channel record."""
+
+    def messages(self, batch: MessageBatch) -> None:
+        """A batch of message records, in file order."""
+
+    def metadata(self, metadata: Metadata) -> None:
+        """A metadata record."""
+
+    def attachment(self, attachment: Attachment) -> None:
+        """An attachment record."""
+
+
+# --- the walker ---------------------------------------------------------------------------
+
+def _parse(parser: Callable[[ReadDataStream], Any], body: bytes | memoryview, what: str) -> Any:
+    try:
+        return parser(ReadDataStream(io.BytesIO(body)))
+    except Exception as exc:  # mcap raises assorted errors on a damaged record
+        raise CorruptRecordError(f'{what} record: {one_line(exc)}') from None
+
+
+def _decompress(chunk: Chunk) -> bytes:
+    """The decompressed, CRC-checked records of a chunk."""
+    try:
+        if chunk.compression == '':
+            records = chunk.data
+        elif chunk.compression == 'zstd':
+            import zstandard
+            records = zstandard.ZstdDecompressor().decompress(
+                chunk.data, max_output_size=chunk.uncompressed_size)
+        elif chunk.compression == 'lz4':
+            import lz4.frame  # type: ignore[import-untyped]
+            records = bytes(lz4.frame.decompress(chunk.data))
+        else:
+            raise CorruptRecordError(f'unsupported chunk compression {chunk.compression!r}')
+    except CorruptRecordError:
+        raise
+    except Exception as exc:  # zstd and lz4 raise their own error types on bad data
+        raise CorruptRecordError(f'chunk cannot be decompressed: {one_line(exc)}') from None
+    if len(records) != chunk.uncompressed_size:
+        raise CorruptRecordError(f'chunk decompressed to {len(records)} bytes, expected '
+                                 f'{chunk.uncompressed_size}')
+    if chunk.uncompressed_crc and zlib.crc32(records) != chunk.uncompressed_crc:
+        raise CorruptRecordError('chunk CRC mismatch')
+    return records
+
+
+def walk_chunk(body: bytes | memoryview, sink: RecordSink) -> int:
+    """Feed the records of one chunk record's ``body``; the number of messages in it.
+
+    The per-message work is one head unpack and two appends: everything else about the
+    messages is read later by the sink, for all of them at once.
+
+    Raises
+    ------
+    CorruptRecordError
+        If the chunk cannot be decompressed, fails its CRC, or a record in it is cut short.
+    """
+    buffer = _decompress(_parse(Chunk.read, body, 'chunk'))
+    batch = MessageBatch(buffer)
+    bodies, lengths = batch.body, batch.length
+    head = _RECORD_HEAD.unpack_from
+    view = memoryview(buffer)
+    pos, end = 0, len(buffer)
+    try:
+        while pos < end:
+            opcode, length = head(buffer, pos)
+            start = pos + _RECORD_HEAD.size
+            pos = start + length
+            if opcode == Opcode.MESSAGE:
+                bodies.append(start)
+                lengths.append(length)
+            elif opcode == Opcode.SCHEMA:
+                sink.schema(_parse(Schema.read, view[start:pos], 'schema'))
+            elif opcode == Opcode.CHANNEL:
+                sink.channel(_parse(Channel.read, view[start:pos], 'channel'))
+    except struct.error:
+        raise CorruptRecordError('a record inside a chunk is cut short') from None
+    if pos != end:
+        raise CorruptRecordError('the last record of a chunk runs past its end')
+    if bodies:
+        sink.messages(batch)
+    return len(bodies)
+
+
+def read_indexed(stream: BinaryIO, sink: RecordSink) -> bool:
+    """Read every chunk through the summary; False if the file has no usable summary.
+
+    Raises
+    ------
+    CorruptRecordError
+        If a chunk the index points to cannot be read, or the messages read are not as many
+        as the summary's statistics count (messages outside chunks, say).
+    """
+    from mcap.reader import SeekingReader
+
+    try:
+        stream.seek(0)
+        summary = SeekingReader(stream).get_summary()
+    except Exception:  # a missing footer or a damaged summary: mcap raises assorted errors
+        return False
+    if summary is None or not summary.chunk_indexes:
+        return False
+    for schema in summary.schemas.values():
+        sink.schema(schema)
+    for channel in summary.channels.values():
+        sink.channel(channel)
+    read = 0
+    for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+        stream.seek(index.chunk_start_offset)
+        record = stream.read(index.chunk_length)
+        if len(record) != index.chunk_length or record[0] != Opcode.CHUNK:
+            raise CorruptRecordError('a chunk index points past the end of the file or at '
+                                     'no chunk')
+        read += walk_chunk(memoryview(record)[_RECORD_HEAD.size:], sink)
+    stats = summary.statistics
+    if stats is not None and stats.message_count != read:
+        raise CorruptRecordError(f'{read} messages in the chunks, the statistics count '
+                                 f'{stats.message_count}')
+    return True
+
+
+def stream_records(stream: BinaryIO, size: int, sink: RecordSink) -> tuple[bool, int]:
+    """Walk the data section record by record, up to its end or the first unreadable record.
+
+    A record is readable when its whole length is in the file, its opcode is known (or
+    private, and skipped), and it parses; a chunk also when it decompresses with a matching
+    CRC. Records outside chunks reach the sink in file order.
+
+    Returns
+    -------
+    complete : bool
+        Whether the data end record was reached.
+    read_to : int
+        The offset up to which the file was used.
+    """
+    pos = len(MCAP_MAGIC)
+    stream.seek(pos)
+    loose = MessageBatch(b'')
+    parts: list[bytes] = []
+    loose_size = 0
+
+    def flush_loose() -> None:
+        nonlocal loose, parts, loose_size
+        if loose.body:
+            sink.messages(MessageBatch(b''.join(parts), loose.body, loose.length))
+        loose, parts, loose_size = MessageBatch(b''), [], 0
+
+    complete = False
+    try:
+        while True:
+            head = stream.read(_RECORD_HEAD.size)
+            if len(head) < _RECORD_HEAD.size:
+                break
+            opcode, length = _RECORD_HEAD.unpack(head)
+            end = pos + _RECORD_HEAD.size + length
+            if (opcode not in _KNOWN_OPCODES and opcode < _OP_PRIVATE) or end > size:
+                break  # a cut, or a zero-filled tail after a power loss
+            body = stream.read(length)
+            if len(body) < length:
+                break
+            if opcode == Opcode.DATA_END:
+                pos, complete = end, True
+                break
+            if opcode == Opcode.MESSAGE:
+                parts.append(body)
+                loose.body.append(loose_size)
+                loose.length.append(length)
+                loose_size += length
+                if loose_size > _LOOSE_BYTES:
+                    flush_loose()
+            else:
+                flush_loose()
+                _dispatch(opcode, body, sink)
+            pos = end
+    except CorruptRecordError:
+        pass  # the first unreadable record ends what can be used
+    flush_loose()
+    return complete, pos
+
+
+def _dispatch(opcode: int, body: bytes, sink: RecordSink) -> None:
+    if opcode == Opcode.CHUNK:
+        walk_chunk(body, sink)
+    elif opcode == Opcode.SCHEMA:
+        sink.schema(_parse(Schema.read, body, 'schema'))
+    elif opcode == Opcode.CHANNEL:
+        sink.channel(_parse(Channel.read, body, 'channel'))
+    elif opcode == Opcode.HEADER:
+        sink.header(_parse(Header.read, body, 'header'))
+    elif opcode == Opcode.METADATA:
+        sink.metadata(_parse(Metadata.read, body, 'metadata'))
+    elif opcode == Opcode.ATTACHMENT:
+        sink.attachment(_parse(Attachment.read, body, 'attachment'))
+    # Indexes and statistics in the data section are rebuilt by whoever needs them.
+
+
+@dataclass(frozen=True)
+class FileRead:
+    """How one ``.mcap`` file was read.
+
+    ``mode`` is :data:`READ_INDEXED` (through the summary's chunk index) or
+    :data:`READ_STREAMING` (record by record, because the summary was missing or unusable);
+    ``complete`` is False when streaming stopped at an unreadable record before the end of
+    the data section, whose ``unreadable_bytes`` were then ignored.
+    """
+
+    path: str
+    mode: str
+    complete: bool
+    unreadable_bytes: int
+    reason: str | None  # why the indexed read was not used, or None
+
+
+def read_file(path: Path, make_sink: Callable[[], _S]) -> tuple[FileRead, _S]:
+    """Walk one ``.mcap`` file into a sink made by ``make_sink``: indexed, else streamed.
+
+    If the indexed read fails part way, a new sink is made and the file streamed from the
+    start, so nothing of the failed read is kept.
+
+    Raises
+    ------
+    BagError
+        If the file cannot be read at all.
+    """
+    try:
+        size = path.stat().st_size
+        with open(path, 'rb') as stream:
+            sink = make_sink()
+            try:
+                if read_indexed(stream, sink):
+                    return FileRead(str(path), READ_INDEXED, True, 0, None), sink
+                reason = 'the file has no usable summary (a crashed or cut recording?)'
+            except CorruptRecordError as exc:
+                reason = f'the indexed read failed ({exc})'
+            sink = make_sink()
+            complete, read_to = stream_records(stream, size, sink)
+            unreadable = 0 if complete else size - read_to
+            return FileRead(str(path), READ_STREAMING, complete, unreadable, reason), sink
+    except OSError as exc:
+        raise BagError(f'cannot read {path}: {one_line(exc)}') from None

@@ -1,0 +1,41 @@
+"""`gear-kinematics plot --out DIR`: the paper's figures as PNG files."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from gear_kinematics.model.config import load_geometry
+from gear_kinematics.offline.compare import compare_reference
+from gear_kinematics.offline.figures import write_figures
+from gear_kinematics.offline.reference import read_reference, read_reference_bag
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``gear-kinematics plot``."""
+    geometry = load_geometry(args.config)
+    tables = []
+    if args.reference is not None:
+        tables.append(read_reference(args.reference, geometry))
+    if args.bag is not None:
+        tables.append(read_reference_bag(args.bag, geometry))
+    # The default joints of compare are B, H and F, those of Figures 13-15.
+    comparisons = [compare_reference(geometry, table) for table in tables]
+    for path in write_figures(geometry, args.out, comparisons).paths:
+        print(path)
+    return 0
+
+
+def register(sub: Any, config_help: str) -> None:
+    """Add ``plot`` to the subparsers of :func:`gear_kinematics.cli.main.build_parser`."""
+    parser = sub.add_parser(
+        'plot', help='draw the figures of the paper as PNG files',
+        description='Figures 7, 8, 9 and 11 and the dyad design domain from the model; with a '
+        'reference CSV or a recording, Figures 13-15 compare it with the model (joints B, H, '
+        'F; velocity offset found automatically, as in compare).')
+    parser.add_argument('--out', metavar='DIR', required=True, help='directory of the PNGs')
+    parser.add_argument('--config', metavar='F', help=config_help)
+    parser.add_argument('--reference', metavar='F.csv',
+                        help='reference CSV (or recording) to compare with the model')
+    parser.add_argument('--bag', metavar='BAG', help='recording (rosbag2 directory or .mcap)')
+    parser.set_defaults(func=run)
