@@ -58,6 +58,10 @@ DYAD_TOPIC = '/mechanism/dyad'
 SERVER_NAME = 'gear_kinematics'
 #: The scene and the transforms are decimated to 10 Hz of the node's clock, as the markers.
 SCENE_PERIOD_S = 0.1
+#: The dyad numbers and the server's clock are sent at most at 100 Hz of the node's clock: a
+#: plot needs no more, and each costs the node's thread tens of microseconds per client.
+DYAD_PERIOD_S = 0.01
+TIME_PERIOD_S = 0.01
 #: Messages queued per client before the oldest are dropped (the SDK's default).
 BACKLOG_MESSAGES = 1024
 #: The subprotocol foxglove-sdk 0.30 accepts; clients must offer it.
@@ -87,6 +91,7 @@ _DYAD_SCHEMA = {
     'title': 'gear_kinematics.DyadState',
     'type': 'object',
     'properties': {
+        'header': {'type': 'object', 'description': 'stamp {sec, nsec} of the sample'},
         'mu_H_deg': {'type': 'number', 'description': 'transmission angle at H'},
         'gamma_min_deg': {'type': 'number', 'description': 'lower edge of the band'},
         'gamma_max_deg': {'type': 'number', 'description': '180 - gamma_min, upper edge'},
@@ -141,6 +146,31 @@ def _color(rgba: tuple[float, float, float, float]) -> Color:
 def _timestamp(time_ns: int) -> Timestamp:
     sec, nsec = divmod(time_ns, 1_000_000_000)
     return Timestamp(sec, nsec)
+
+
+def _due(last_ns: int | None, now_ns: int, period_s: float) -> bool:
+    """Whether ``period_s`` has passed since ``last_ns`` (or the clock went back, or never)."""
+    return last_ns is None or now_ns < last_ns or now_ns - last_ns >= period_s * 1e9
+
+
+class _SceneStyles:
+    """The scene's constant parts, made once: colours, sizes, metadata."""
+
+    def __init__(self) -> None:
+        self.group_colors = {group: _color(rgba) for group, rgba in GROUP_COLORS.items()}
+        self.dyad_colors = [_color(rgba) for rgba in DYAD_LEVEL_COLORS]
+        self.group_metadata = {group: [KeyValuePair(key='group', value=group)]
+                               for group in GROUP_COLORS}
+        self.dyad_metadata = [[KeyValuePair(key='group', value='dyad'),
+                               KeyValuePair(key='level', value=level_name(level))]
+                              for level in range(len(DYAD_LEVEL_COLORS))]
+        self.fixed_metadata = [KeyValuePair(key='kind', value='fixed')]
+        self.mobile_metadata = [KeyValuePair(key='kind', value='mobile')]
+        self.fixed_color = _color(FIXED_JOINT_COLOR)
+        self.mobile_color = _color(MOBILE_JOINT_COLOR)
+        self.label_color = _color(LABEL_COLOR)
+        self.joint_size = Vector3(x=JOINT_DIAMETER_M, y=JOINT_DIAMETER_M, z=JOINT_DIAMETER_M)
+        self.identity = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
 
 
 def level_name(level: int) -> str:
@@ -202,8 +232,10 @@ class LiveView:
         self.host = host
         self.port = self._server.port
         self._last_time_ns: int | None = None
+        self._last_dyad_ns: int | None = None
         self._last_scene_ns: int | None = None
         self._last_dyad_level: int | None = None
+        self._styles = _SceneStyles()
 
     @property
     def url(self) -> str:
@@ -247,12 +279,13 @@ class LiveView:
         if self._server is None:
             return
         self._tick(log_time_ns)
-        if self._dyad.has_sinks():
-            self._dyad.log(self._dyad_numbers(state, dyad_level), log_time=log_time_ns)
-        last = self._last_scene_ns
-        due = (last is None or log_time_ns < last or log_time_ns - last >= SCENE_PERIOD_S * 1e9
-               or dyad_level != self._last_dyad_level)
-        if not due:
+        if _due(self._last_dyad_ns, log_time_ns, DYAD_PERIOD_S):
+            self._last_dyad_ns = log_time_ns
+            if self._dyad.has_sinks():
+                self._dyad.log(self._dyad_numbers(state, dyad_level, log_time_ns),
+                               log_time=log_time_ns)
+        if not (_due(self._last_scene_ns, log_time_ns, SCENE_PERIOD_S)
+                or dyad_level != self._last_dyad_level):
             return
         self._last_scene_ns = log_time_ns
         self._last_dyad_level = dyad_level
@@ -264,8 +297,13 @@ class LiveView:
             self._transforms.log(self.transforms(positions, log_time_ns), log_time=log_time_ns)
 
     def _tick(self, log_time_ns: int) -> None:
-        """Broadcast the node's clock when it moved; resend latched topics to new clients."""
-        if log_time_ns != self._last_time_ns and self._server is not None:
+        """Broadcast the node's clock (at most at 100 Hz); resend latched topics to new clients.
+
+        The clock is sent before the messages of its sample, so that a Foxglove app, which
+        stamps what it receives with the server's latest time, never sees a message from
+        ahead of the clock.
+        """
+        if _due(self._last_time_ns, log_time_ns, TIME_PERIOD_S) and self._server is not None:
             self._last_time_ns = log_time_ns
             self._server.broadcast_time(log_time_ns)
         fresh = self._subscriptions.take()
@@ -278,14 +316,18 @@ class LiveView:
 
     def _positions_m(self, state: StateSI) -> dict[str, tuple[float, float]]:
         where = dict(self._fixed_m)
-        for name, xy in zip(MOBILE_JOINTS, state.position_m, strict=True):
-            where[name] = (xy[0], xy[1])
+        flat = state.position_xy_m
+        for k, name in enumerate(MOBILE_JOINTS):
+            where[name] = (flat[2 * k], flat[2 * k + 1])
         return where
 
-    def _dyad_numbers(self, state: StateSI, dyad_level: int) -> dict[str, float | str]:
+    def _dyad_numbers(self, state: StateSI, dyad_level: int,
+                      log_time_ns: int) -> dict[str, object]:
         g = self._geometry
         d2_mm = state.d2_m / M_PER_MM
+        sec, nsec = divmod(log_time_ns, 1_000_000_000)
         return {
+            'header': {'stamp': {'sec': sec, 'nsec': nsec}, 'frame_id': self.frame_id},
             'mu_H_deg': math.degrees(state.mu_H_rad),
             'gamma_min_deg': g.gamma_min_deg,
             'gamma_max_deg': 180.0 - g.gamma_min_deg,
@@ -315,36 +357,33 @@ class LiveView:
         """
         stamp = _timestamp(log_time_ns)
         frame = self.frame_id
-        dyad_rgba = DYAD_LEVEL_COLORS[min(max(dyad_level, 0), len(DYAD_LEVEL_COLORS) - 1)]
+        style = self._styles
+        level = min(max(dyad_level, 0), len(DYAD_LEVEL_COLORS) - 1)
         entities = []
         for link in LINKS:
-            rgba = dyad_rgba if link.group == 'dyad' else GROUP_COLORS[link.group]
-            ends = [Point3(x=positions_m[name][0], y=positions_m[name][1], z=0.0)
-                    for name in (link.a, link.b)]
-            metadata = [KeyValuePair(key='group', value=link.group)]
-            if link.group == 'dyad':
-                metadata.append(KeyValuePair(key='level', value=level_name(dyad_level)))
+            (xa, ya), (xb, yb) = positions_m[link.a], positions_m[link.b]
+            dyad = link.group == 'dyad'
             entities.append(SceneEntity(
                 timestamp=stamp, frame_id=frame, id=f'link/{link.a}{link.b}', frame_locked=True,
-                metadata=metadata,
-                lines=[LinePrimitive(type=LinePrimitiveLineType.LineList,
-                                     thickness=LINK_THICKNESS_M, points=ends,
-                                     color=_color(rgba))]))
+                metadata=style.dyad_metadata[level] if dyad else style.group_metadata[link.group],
+                lines=[LinePrimitive(
+                    type=LinePrimitiveLineType.LineList, thickness=LINK_THICKNESS_M,
+                    points=[Point3(x=xa, y=ya, z=0.0), Point3(x=xb, y=yb, z=0.0)],
+                    color=style.dyad_colors[level] if dyad else style.group_colors[link.group])]))
         for name, (x, y) in positions_m.items():
             fixed = name in self._fixed_m
             entities.append(SceneEntity(
                 timestamp=stamp, frame_id=frame, id=f'joint/{name}', frame_locked=True,
-                metadata=[KeyValuePair(key='kind', value='fixed' if fixed else 'mobile')],
+                metadata=style.fixed_metadata if fixed else style.mobile_metadata,
                 spheres=[SpherePrimitive(
-                    pose=Pose(position=Vector3(x=x, y=y, z=0.0),
-                              orientation=Quaternion(w=1.0)),
-                    size=Vector3(x=JOINT_DIAMETER_M, y=JOINT_DIAMETER_M, z=JOINT_DIAMETER_M),
-                    color=_color(FIXED_JOINT_COLOR if fixed else MOBILE_JOINT_COLOR))],
+                    pose=Pose(position=Vector3(x=x, y=y, z=0.0), orientation=style.identity),
+                    size=style.joint_size,
+                    color=style.fixed_color if fixed else style.mobile_color)],
                 texts=[TextPrimitive(
                     pose=Pose(position=Vector3(x=x, y=y, z=LABEL_HEIGHT_M),
-                              orientation=Quaternion(w=1.0)),
+                              orientation=style.identity),
                     billboard=True, font_size=LABEL_FONT_PX, scale_invariant=True,
-                    color=_color(LABEL_COLOR), text=name)]))
+                    color=style.label_color, text=name)]))
         return SceneUpdate(entities=entities)
 
     def transforms(self, positions_m: dict[str, tuple[float, float]],
@@ -356,7 +395,7 @@ class LiveView:
                            child_frame_id=f'{self.frame_id}/{name}',
                            translation=Vector3(x=positions_m[name][0], y=positions_m[name][1],
                                                z=0.0),
-                           rotation=Quaternion(w=1.0))
+                           rotation=self._styles.identity)
             for name in MOBILE_JOINTS])
 
     def close(self) -> None:

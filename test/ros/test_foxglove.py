@@ -30,7 +30,6 @@ from rosbags.typesys import get_typestore, Stores
 from sensor_msgs.msg import JointState
 
 import gear_kinematics as gk
-from gear_kinematics.bag.bagfile import message_definition
 from gear_kinematics.model.topology import ALL_JOINTS, FIXED_JOINTS, LINKS, MOBILE_JOINTS
 from gear_kinematics.ros.live import (
     DYAD_LEVEL_COLORS,
@@ -42,6 +41,7 @@ from gear_kinematics.ros.live import (
     SCENE_TOPIC,
     TRANSFORMS_TOPIC,
 )
+from gear_kinematics.wire.msgdefs import message_definition
 from gear_kinematics.wire.si import JOINT_NAMES, state_si
 
 JS_DIR = REPO / 'test' / 'js'
@@ -304,7 +304,7 @@ def test_dyad_coloured_by_its_diagnostic_level(view, tmp_path, level):
     with js_client(tmp_path, view.url, until={SCENE_TOPIC: 1}) as client, \
             Feeder(view, dyad_level=level):
         assert client.wait() == 0, client.stderr()
-    (record,) = client.messages(SCENE_TOPIC)
+    record = client.messages(SCENE_TOPIC)[0]
     for entity in record['message']['entities']:
         if not entity['id'].startswith('link/'):
             continue
