@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from gear_kinematics.model.kinematics import ScalarSolution, Solution
+from gear_kinematics.model.kinematics import FloatArray, ScalarSolution, Solution
 from gear_kinematics.model.topology import ANGLES, JOINT_NAMES, MOBILE_JOINTS, STORAGE_ORDER
 
 M_PER_MM = 1e-3
@@ -127,3 +127,54 @@ def state_si(solution: ScalarSolution | Solution) -> StateSI:
         s_m, positions, velocities, _flat_si(solution.position), _flat_si(solution.velocity),
         _flat_si(solution.acceleration), solution.d2_mm * M_PER_MM,
         solution.mu_H_deg * RAD_PER_DEG, solution.mu_B_deg * RAD_PER_DEG)
+
+
+def joint_states_si(solution: Solution) -> tuple[FloatArray, FloatArray]:
+    """Positions and velocities of :data:`JOINT_NAMES` at N stations, each shape (N, 7).
+
+    The vectorised :func:`lower_pairs`, read off the topology's table
+    (:data:`~gear_kinematics.model.topology.LOWER_PAIRS` and ``DIRECTIONS``) with the same
+    operations in the same order: m and m/s for actuator_ab; rad and rad/s for the angles,
+    in (-pi, pi] for a direction and [0, pi] for an interior angle. The offline analysis and
+    the benchmarks use it; the node uses the scalar path.
+    """
+    import numpy as np
+
+    from gear_kinematics.model import topology
+
+    pi = math.pi
+    angle = {d.angle: np.asarray(solution.angle_deg[d.angle]) * RAD_PER_DEG
+             for d in topology.DIRECTIONS}
+    rate = {d.angle: np.asarray(solution.angle_rate_deg_s[d.angle]) * RAD_PER_DEG
+            for d in topology.DIRECTIONS}
+
+    def direction(tail: str, head: str) -> tuple[FloatArray, FloatArray]:
+        for d in topology.DIRECTIONS:
+            if (d.tail, d.head) == (tail, head):
+                return angle[d.angle], rate[d.angle]
+            if (d.head, d.tail) == (tail, head):
+                return angle[d.angle] + pi, rate[d.angle]
+        raise KeyError(f'no Table 2 direction {tail}->{head}')
+
+    def wrap(value: FloatArray) -> FloatArray:
+        return np.asarray(value - 2.0 * pi * np.ceil((value - pi) / (2.0 * pi)))
+
+    s_mm = np.asarray(solution.s_mm, dtype=float)
+    positions: list[FloatArray] = []
+    velocities: list[FloatArray] = []
+    for pair in topology.LOWER_PAIRS:
+        if pair.kind == 'prismatic':
+            positions.append(s_mm * M_PER_MM)
+            velocities.append(np.broadcast_to(np.asarray(solution.s_dot_mm_s, dtype=float),
+                                              s_mm.shape) * M_PER_MM)
+        elif pair.kind == 'absolute':
+            heading, heading_rate = direction(pair.at, pair.first)
+            positions.append(wrap(heading))
+            velocities.append(heading_rate)
+        else:
+            first, first_rate = direction(pair.at, pair.first)
+            second, second_rate = direction(pair.at, pair.second)
+            signed = wrap(second - first)
+            positions.append(np.abs(signed))
+            velocities.append(np.copysign(1.0, signed) * (second_rate - first_rate))
+    return np.stack(positions, axis=1), np.stack(velocities, axis=1)
