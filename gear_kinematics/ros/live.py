@@ -21,7 +21,8 @@ clock. No rclpy here: the node hands over bytes and SI states.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+import logging
 import math
 import threading
 from typing import NamedTuple
@@ -56,6 +57,7 @@ SCENE_TOPIC = '/mechanism/scene'
 TRANSFORMS_TOPIC = '/mechanism/transforms'
 DYAD_TOPIC = '/mechanism/dyad'
 SERVER_NAME = 'gear_kinematics'
+SDK_LOGGER = 'foxglove'
 #: The scene and the transforms are decimated to 10 Hz of the node's clock, as the markers.
 SCENE_PERIOD_S = 0.1
 #: The dyad numbers and the server's clock are sent at most at 100 Hz of the node's clock: a
@@ -120,6 +122,17 @@ class LiveTopic(NamedTuple):
     type_name: str
     schema_text: str
     latched: bool = False
+
+
+class _ForwardSdkLog(logging.Handler):
+    """Hands the SDK's log records (Python logging, logger 'foxglove') to the node's log."""
+
+    def __init__(self, sink: Callable[[int, str], None]) -> None:
+        super().__init__()
+        self._sink = sink
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self._sink(record.levelno, f'live view: {record.getMessage()}')
 
 
 class _Subscriptions(ServerListener):
@@ -193,6 +206,10 @@ class LiveView:
         Frame of the scene (the node's ``frame_id``).
     geometry : Geometry
         The mechanism: its fixed joints (mm) and the dyad's g, h and gamma_min.
+    log : callable, optional
+        ``log(level, text)`` receives the SDK's own messages (a client that went away without
+        closing, ...) with their :mod:`logging` level, instead of Python's last-resort
+        printing to stderr, while the server runs.
 
     Raises
     ------
@@ -201,7 +218,7 @@ class LiveView:
     """
 
     def __init__(self, *, host: str, port: int, topics: Sequence[LiveTopic], frame_id: str,
-                 geometry: Geometry) -> None:
+                 geometry: Geometry, log: Callable[[int, str], None] | None = None) -> None:
         self.frame_id = frame_id
         self._geometry = geometry
         self._fixed_m = {name: (xy[0] * M_PER_MM, xy[1] * M_PER_MM) for name, xy in
@@ -221,12 +238,18 @@ class LiveView:
         self._transforms = FrameTransformsChannel(TRANSFORMS_TOPIC, context=self._context)
         self._dyad = foxglove.Channel(DYAD_TOPIC, schema=_DYAD_SCHEMA, context=self._context)
         self._subscriptions = _Subscriptions()
+        self._forward = None if log is None else _ForwardSdkLog(log)
+        if self._forward is not None:
+            sdk_logger = logging.getLogger(SDK_LOGGER)
+            sdk_logger.addHandler(self._forward)
+            sdk_logger.propagate = False
         try:
             self._server: WebSocketServer | None = foxglove.start_server(
                 name=SERVER_NAME, host=host, port=port, capabilities=[Capability.Time],
                 server_listener=self._subscriptions, context=self._context,
                 message_backlog_size=BACKLOG_MESSAGES)
         except RuntimeError as exc:
+            self._stop_forwarding()
             reason = str(exc).removeprefix('FoxgloveError: ')
             raise LiveViewError(f'cannot serve the live view on {host}:{port}: {reason}') from exc
         self.host = host
@@ -403,3 +426,11 @@ class LiveView:
         server, self._server = self._server, None
         if server is not None:
             server.stop()
+            self._stop_forwarding()
+
+    def _stop_forwarding(self) -> None:
+        if self._forward is not None:
+            sdk_logger = logging.getLogger(SDK_LOGGER)
+            sdk_logger.removeHandler(self._forward)
+            sdk_logger.propagate = True
+            self._forward = None

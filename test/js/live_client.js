@@ -9,8 +9,10 @@
 // protobuf channels with protobufjs from their FileDescriptorSet, json channels as JSON.
 //
 // Usage: node live_client.js URL [--until TOPIC=N ...] [--timeout-s S] [--stall]
-//   --until   exit 0 once N messages of each TOPIC arrived (default: run until killed)
-//   --stall   subscribe to everything, then never read again (a client that hangs)
+//                                [--subprotocol NAME]
+//   --until        exit 0 once N messages of each TOPIC arrived (default: run until killed)
+//   --stall        subscribe to everything, then never read again (a client that hangs)
+//   --subprotocol  offer NAME instead of foxglove.sdk.v1 (e.g. the older foxglove.websocket.v1)
 "use strict";
 
 const { FoxgloveClient } = require("@foxglove/ws-protocol");
@@ -23,7 +25,13 @@ const WebSocket = require("ws");
 const SUBPROTOCOL = "foxglove.sdk.v1";
 
 function parseArgs(argv) {
-  const args = { url: undefined, until: new Map(), timeoutS: 60, stall: false };
+  const args = {
+    url: undefined,
+    until: new Map(),
+    timeoutS: 60,
+    stall: false,
+    subprotocol: SUBPROTOCOL,
+  };
   for (let i = 0; i < argv.length; i++) {
     const arg = argv[i];
     if (arg === "--until") {
@@ -33,6 +41,8 @@ function parseArgs(argv) {
       args.timeoutS = Number(argv[++i]);
     } else if (arg === "--stall") {
       args.stall = true;
+    } else if (arg === "--subprotocol") {
+      args.subprotocol = argv[++i];
     } else if (args.url === undefined) {
       args.url = arg;
     } else {
@@ -77,7 +87,7 @@ function toJson(value) {
 
 function main() {
   const args = parseArgs(process.argv.slice(2));
-  const client = new FoxgloveClient({ ws: new WebSocket(args.url, [SUBPROTOCOL]) });
+  const client = new FoxgloveClient({ ws: new WebSocket(args.url, [args.subprotocol]) });
   const bySubscription = new Map();
   const counts = new Map();
   let times = 0;

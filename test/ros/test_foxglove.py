@@ -322,6 +322,40 @@ def test_latched_gear_position_reaches_a_late_client(view, tmp_path):
     assert [r['message']['data'] for r in client.messages('/gear/position')] == ['DOWN']
 
 
+def test_sdk_messages_go_to_the_given_log(tmp_path):
+    """A client killed without closing: the SDK's message reaches ``log``, with its level."""
+    records: list[tuple[int, str]] = []
+    live = LiveView(host='127.0.0.1', port=0, topics=_live_topics(), frame_id='gear_base',
+                    geometry=GEOMETRY, log=lambda level, text: records.append((level, text)))
+    try:
+        with js_client(tmp_path, live.url) as client, Feeder(live):
+            assert _wait_for(lambda: len(client.messages('/joint_states')) >= 3), \
+                client.stderr()
+            client.process.kill()
+            client.wait()
+            assert _wait_for(lambda: bool(records))
+    finally:
+        live.close()
+    level, text = records[0]
+    assert text.startswith('live view: ') and '127.0.0.1' in text
+    assert level >= 30  # logging.WARNING: what Python would have printed to stderr
+
+
+def test_only_the_sdk_subprotocol_is_accepted(view, tmp_path):
+    """The server accepts foxglove.sdk.v1 only, as foxglove-sdk 0.30 does.
+
+    A client offering only the older foxglove.websocket.v1 (Foxglove Studio 1.x, Lichtblick
+    before it added the new name) is refused at the handshake, HTTP 400.
+    """
+    args = [_nodejs(), str(JS_CLIENT), view.url, '--subprotocol', 'foxglove.websocket.v1',
+            '--timeout-s', str(DEADLINE_S)]
+    result = subprocess.run(args, cwd=JS_DIR, capture_output=True, text=True,
+                            timeout=DEADLINE_S + 10)
+    assert result.returncode == 1
+    assert '400' in result.stderr, result.stderr
+    assert result.stdout == ''
+
+
 def test_port_in_use_is_one_clear_error(tmp_path):
     """A port someone else holds: LiveViewError naming host, port and the reason."""
     with socket.socket() as holder:
