@@ -1,7 +1,8 @@
 """Load and validate a geometry file (msg_configs/landing_gear.yaml is Table 2).
 
 Every error is a :class:`ConfigError` with one line that names the file, the key and the
-value, or the station at which the mechanism stops assembling.
+value, or the station at which the mechanism stops assembling. The optional ``tolerances``
+section (msg_configs/landing_gear_tolerances.yaml) is validated with the rest.
 """
 
 from __future__ import annotations
@@ -10,14 +11,16 @@ from collections.abc import Mapping
 import math
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import yaml
 
-from gear_kinematics.errors import AssemblyError, ConfigError
+from gear_kinematics.errors import ConfigError
 from gear_kinematics.model.geometry import BRANCH_SIGN, Geometry
 from gear_kinematics.model.kinematics import d2_mm, REASON_ABC
+from gear_kinematics.model.sensitivity import parameter_values, PARAMETERS
+from gear_kinematics.model.tolerance import DISTRIBUTIONS, Tolerances
 
 #: The Table 2 geometry in the source tree (an installed package finds it via ament).
 SOURCE_CONFIG = Path(__file__).resolve().parents[2] / 'msg_configs' / 'landing_gear.yaml'
@@ -37,16 +40,28 @@ _OPTIONAL_SECTIONS = ('assembly', 'indication')
 _CHECK_STATIONS = 2001
 
 
-def default_config_path() -> Path:
-    """The packaged geometry file, from the source tree or the installed share directory."""
-    if SOURCE_CONFIG.is_file():
-        return SOURCE_CONFIG
+#: The packaged Table 2 geometry with the tolerances of issue 13.
+TOLERANCES_CONFIG_NAME = 'landing_gear_tolerances.yaml'
+
+
+def default_config_path(name: str = SOURCE_CONFIG.name) -> Path:
+    """A packaged geometry file, from the source tree or the installed share directory."""
+    source = SOURCE_CONFIG.with_name(name)
+    if source.is_file():
+        return source
     try:
         from ament_index_python.packages import get_package_share_directory
         share = Path(get_package_share_directory('gear_kinematics'))
-        return share / 'msg_configs' / 'landing_gear.yaml'
+        return share / 'msg_configs' / name
     except (ImportError, LookupError, ValueError):  # no ament index: name the missing file
-        return SOURCE_CONFIG
+        return source
+
+
+class Config(NamedTuple):
+    """A loaded geometry file: the mechanism and its tolerances (None without the section)."""
+
+    geometry: Geometry
+    tolerances: Tolerances | None
 
 
 def _number(where: str, value: Any, *, positive: bool = False) -> float:
@@ -70,8 +85,9 @@ def _sections(data: Any) -> dict[str, Mapping[str, Any]]:
     if not isinstance(data, Mapping):
         raise ConfigError(f'expected a mapping of sections, got {type(data).__name__}')
     for key in data:
-        if key not in _SCHEMA:
-            raise ConfigError(f'unknown key {key!r} (expected one of {", ".join(_SCHEMA)})')
+        if key not in _SCHEMA and key != _TOLERANCES:
+            raise ConfigError(f'unknown key {key!r} (expected one of '
+                              f'{", ".join((*_SCHEMA, _TOLERANCES))})')
     out: dict[str, Mapping[str, Any]] = {}
     for section, (required, optional) in _SCHEMA.items():
         if section not in data:
@@ -95,6 +111,87 @@ def _sections(data: Any) -> dict[str, Mapping[str, Any]]:
 
 def geometry_from_mapping(data: Any) -> Geometry:
     """Build and validate a :class:`Geometry` from the parsed YAML mapping."""
+    return config_from_mapping(data).geometry
+
+
+def config_from_mapping(data: Any) -> Config:
+    """Build and validate a :class:`Config` (geometry and tolerances) from the YAML mapping."""
+    geometry = _geometry_from_mapping(data)
+    body = data.get(_TOLERANCES)
+    return Config(geometry, None if body is None else _tolerances(body, geometry))
+
+
+_TOLERANCES = 'tolerances'
+# tolerances: sub-section -> {key in the file: parameter name (a point gives two)}.
+_TOLERANCE_SCHEMA: dict[str, dict[str, tuple[str, ...]]] = {
+    'fixed_joints_mm': {j: (f'{j}_x_mm', f'{j}_y_mm') for j in ('A', 'C', 'G')},
+    'links_mm': {link: (f'{link}_mm',) for link in
+                 ('BC', 'CD', 'CI', 'JE', 'EF', 'GH', 'HI', 'KL')},
+    'block_angles_deg': {a: (f'{a}_deg',) for a in ('theta', 'phi', 'psi')},
+    'actuator': {'s0_mm': ('s0_mm',)},
+}
+_ANGLE_TOLERANCE_LIMIT_DEG = 180.0
+
+
+def _tolerances(body: Any, geometry: Geometry) -> Tolerances:
+    """Validate the ``tolerances`` section against the geometry it perturbs."""
+    if not isinstance(body, Mapping):
+        raise ConfigError(f'{_TOLERANCES}: expected a mapping, got {body!r}')
+    known = ('distribution', 'k_sigma', *_TOLERANCE_SCHEMA)
+    for key in body:
+        if key not in known:
+            raise ConfigError(f'unknown key {f"{_TOLERANCES}.{key}"!r} '
+                              f'(expected {", ".join(known)})')
+    if 'distribution' not in body:
+        raise ConfigError(f'missing key {_TOLERANCES}.distribution '
+                          f'({" or ".join(DISTRIBUTIONS)})')
+    distribution = body['distribution']
+    if distribution not in DISTRIBUTIONS:
+        raise ConfigError(f'{_TOLERANCES}.distribution: expected '
+                          f'{" or ".join(DISTRIBUTIONS)}, got {distribution!r}')
+    k_sigma = 3.0
+    if 'k_sigma' in body:
+        if distribution != 'normal':
+            raise ConfigError(f'{_TOLERANCES}.k_sigma: applies to distribution normal only, '
+                              f'not {distribution}')
+        k_sigma = _number(f'{_TOLERANCES}.k_sigma', body['k_sigma'], positive=True)
+    nominal = parameter_values(geometry)
+    bounds = dict.fromkeys(PARAMETERS, 0.0)
+    for section, entries in _TOLERANCE_SCHEMA.items():
+        where = f'{_TOLERANCES}.{section}'
+        sub = body.get(section, {})
+        if not isinstance(sub, Mapping):
+            raise ConfigError(f'{where}: expected a mapping, got {sub!r}')
+        for key, value in sub.items():
+            if key not in entries:
+                raise ConfigError(f'unknown parameter {f"{where}.{key}"!r} '
+                                  f'(expected {", ".join(entries)})')
+            names = entries[key]
+            numbers = _point(f'{where}.{key}', value) if len(names) == 2 else (
+                _number(f'{where}.{key}', value),)
+            for name, number in zip(names, numbers, strict=True):
+                _check_tolerance(f'{where}.{key}', section, name, number, nominal[name])
+                bounds[name] = number
+    if not any(bounds.values()):
+        raise ConfigError(f'{_TOLERANCES}: every tolerance is 0; give at least one positive')
+    return Tolerances(distribution=distribution, k_sigma=k_sigma, bounds=bounds)
+
+
+def _check_tolerance(where: str, section: str, name: str, tolerance: float, nominal: float
+                     ) -> None:
+    if tolerance < 0.0:
+        raise ConfigError(f'{where}: a tolerance must be >= 0, got {tolerance!r}')
+    if section == 'block_angles_deg':
+        if tolerance >= _ANGLE_TOLERANCE_LIMIT_DEG:
+            raise ConfigError(f'{where}: {tolerance!r} deg is not below '
+                              f'{_ANGLE_TOLERANCE_LIMIT_DEG:g} deg')
+    elif section != 'fixed_joints_mm':              # a length: links and the actuator's s0
+        if tolerance >= nominal:
+            raise ConfigError(f'{where}: {tolerance!r} mm is not smaller than the length '
+                              f'{name} = {nominal!r}')
+
+
+def _geometry_from_mapping(data: Any) -> Geometry:
     sec = _sections(data)
     fixed = {k: _point(f'fixed_joints_mm.{k}', v) for k, v in sec['fixed_joints_mm'].items()}
     links = {k: _number(f'links_mm.{k}', v, positive=True) for k, v in sec['links_mm'].items()}
@@ -174,7 +271,21 @@ def load_geometry(path: str | os.PathLike[str] | None = None) -> Geometry:
     ConfigError
         With one line naming the file and what is wrong with it.
     """
-    file = Path(path) if path is not None else default_config_path()
+    return load_config(path).geometry
+
+
+def load_config(path: str | os.PathLike[str] | None = None, *,
+                default: str = SOURCE_CONFIG.name) -> Config:
+    """Load and validate a geometry file with its tolerances section, if any.
+
+    ``None`` loads the packaged file named ``default`` (e.g. :data:`TOLERANCES_CONFIG_NAME`).
+
+    Raises
+    ------
+    ConfigError
+        With one line naming the file and what is wrong with it.
+    """
+    file = Path(path) if path is not None else default_config_path(default)
     try:
         text = file.read_text(encoding='utf-8')
     except (OSError, UnicodeDecodeError) as exc:
@@ -187,8 +298,6 @@ def load_geometry(path: str | os.PathLike[str] | None = None) -> Geometry:
         problem = getattr(exc, 'problem', None) or str(exc).splitlines()[0]
         raise ConfigError(f'{file}: malformed YAML{where}: {problem}') from None
     try:
-        return geometry_from_mapping(data)
+        return config_from_mapping(data)
     except ConfigError as exc:
-        raise ConfigError(f'{file}: {exc}') from None
-    except AssemblyError as exc:  # pragma: no cover - check_stroke reports these first
         raise ConfigError(f'{file}: {exc}') from None

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 import math
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -76,41 +76,159 @@ def interior_angle_deg(d2: npt.ArrayLike, g_mm: float, h_mm: float) -> FloatArra
     return np.asarray(np.degrees(np.arccos(np.clip(cos_mu, -1.0, 1.0))), dtype=float)
 
 
-def reach_for_angle_mm(g_mm: float, h_mm: float, mu_deg: float) -> float:
-    """The d2 at which the interior angle at H equals ``mu_deg`` (law of cosines), in mm."""
-    return math.sqrt(g_mm * g_mm + h_mm * h_mm
-                     - 2.0 * g_mm * h_mm * math.cos(math.radians(mu_deg)))
+def reach_for_angle_mm(g_mm: Any, h_mm: Any, mu_deg: float) -> Any:
+    """The d2 at which the interior angle at H equals ``mu_deg`` (law of cosines), in mm.
+
+    g_mm and h_mm may be arrays (one pair per sampled mechanism).
+    """
+    return np.sqrt(g_mm * g_mm + h_mm * h_mm
+                   - 2.0 * g_mm * h_mm * math.cos(math.radians(mu_deg)))
 
 
 def min_span_mm(d2_max_mm: float, difference_mm: float, gamma_min_deg: float) -> float:
     """Eq. (38): the least g + h meeting Eq. (36) at equality, with g - h held fixed."""
+    return float(_span_at_equality(d2_max_mm, difference_mm,
+                                   math.cos(math.radians(gamma_min_deg))))
+
+
+def _span_at_equality(d2_mm: Any, difference_mm: Any, c: float) -> Any:
+    """The span g + h at which g^2 + h^2 + 2 g h c = d2^2, for a given g - h.
+
+    With g^2 + h^2 + 2 g h c = (1 + c)/2 (g + h)^2 + (1 - c)/2 (g - h)^2, c = cos(gamma_min)
+    is Eq. (36) at equality (Eq. 38) and c = -cos(gamma_min) is Eq. (37). NaN where no span
+    reaches d2 (Eq. 37 then never holds; Eq. 36 always does).
+    """
+    with np.errstate(invalid='ignore'):
+        return np.sqrt((2.0 * d2_mm * d2_mm - difference_mm * difference_mm * (1.0 - c))
+                       / (1.0 + c))
+
+
+def admissible_spans_mm(d2_max_mm: Any, d2_min_mm: Any, g_dev_mm: Any, h_dev_mm: Any,
+                        difference_mm: float, gamma_min_deg: float) -> tuple[Any, Any]:
+    """The nominal spans S = g + h meeting Eqs. (34)-(37) on manufactured pairs, with g - h held.
+
+    A pair designed as g = (S + D)/2, h = (S - D)/2 (D = ``difference_mm``, the g - h of
+    Eq. 38) is made as g + g_dev, h + h_dev on a mechanism whose d2 spans
+    [d2_min, d2_max]. It meets the transmission-angle criterion, and so misses both dead
+    centres, exactly when low <= S <= high. Arrays broadcast (one entry per sampled
+    mechanism); low = inf (never) where no span can meet Eq. (37).
+
+    Returns
+    -------
+    low, high : arrays, mm
+    """
     c = math.cos(math.radians(gamma_min_deg))
-    return math.sqrt((2.0 * d2_max_mm ** 2 - difference_mm ** 2 * (1.0 - c)) / (1.0 + c))
+    shift = g_dev_mm + h_dev_mm                      # made span - nominal span
+    made_difference = difference_mm + g_dev_mm - h_dev_mm
+    stretch = _span_at_equality(d2_max_mm, made_difference, c)       # Eq. (36)
+    fold = _span_at_equality(d2_min_mm, made_difference, -c)         # Eq. (37)
+    low = np.where(np.isnan(stretch), np.abs(made_difference), stretch) - shift
+    high = fold - shift
+    low = np.where(np.isnan(high) | (high < low), np.inf, low)
+    return low, np.where(np.isnan(high), -np.inf, high)
 
 
-def _s_of_beta_mm(geometry: Geometry, beta: float) -> float:
-    ax, ay = geometry.A_mm
-    cx, cy = geometry.C_mm
-    return math.hypot(cx + geometry.BC_mm * math.cos(beta) - ax,
-                      cy + geometry.BC_mm * math.sin(beta) - ay)
+def least_span_for_yield_mm(low_mm: FloatArray, high_mm: FloatArray, yield_target: float
+                            ) -> tuple[float, float]:
+    """The least span S met by at least ``yield_target`` of the samples (low <= S <= high).
+
+    Exact over the samples given: the fraction met can only rise at a sample's ``low``, so
+    the candidates are the sorted lows. Returns the span (mm) and the fraction met there;
+    NaN and the best fraction reachable if no span reaches the target.
+    """
+    n = low_mm.shape[0]
+    possible = np.isfinite(low_mm)                   # and then high >= low
+    candidates = np.sort(low_mm[possible])
+    if candidates.size == 0:
+        return math.nan, 0.0
+    met_low = np.searchsorted(candidates, candidates, side='right')             # low <= S
+    above = np.searchsorted(np.sort(high_mm[possible]), candidates, side='left')  # high < S
+    fraction = (met_low - above) / n
+    reached = np.flatnonzero(fraction >= yield_target)
+    if reached.size == 0:
+        return math.nan, float(fraction.max())
+    i = int(reached[0])
+    return float(candidates[i]), float(fraction[i])
+
+
+class DeltaSweep(NamedTuple):
+    """How the direction delta of C->I turns over the stroke, for one geometry or many.
+
+    Each field is a float, or an array with one value per geometry (all of one shape).
+    Angles in rad, lengths in mm, times in s; R_mm = |GC| and zeta_rad the direction of G->C.
+    """
+
+    delta0_rad: Any        # delta at wheel-down
+    sweep_rad: Any         # the signed turn of delta over the stroke, |sweep| < pi
+    zeta_rad: Any
+    R_mm: Any
+    CI_mm: Any
+    delta_off_rad: Any     # delta = beta + delta_off (Eq. 11)
+    A_x_mm: Any
+    A_y_mm: Any
+    C_x_mm: Any
+    C_y_mm: Any
+    BC_mm: Any
+    s0_mm: Any
+    rate_mm_s: Any
+    stroke_time_s: Any
+
+
+def delta_sweep(geometry: Geometry) -> DeltaSweep:
+    """The :class:`DeltaSweep` of one geometry (floats)."""
+    k = geometry.solver_constants
+    betas = beta_rad(geometry, np.array([geometry.s0_mm, geometry.s_end_mm]))
+    return DeltaSweep(
+        delta0_rad=float(betas[0]) + k.delta_off_rad,
+        sweep_rad=math.remainder(float(betas[1] - betas[0]), 2.0 * math.pi),
+        zeta_rad=math.atan2(k.cy - k.gy, k.cx - k.gx),
+        R_mm=math.hypot(k.cx - k.gx, k.cy - k.gy), CI_mm=geometry.CI_mm,
+        delta_off_rad=k.delta_off_rad, A_x_mm=k.ax, A_y_mm=k.ay, C_x_mm=k.cx, C_y_mm=k.cy,
+        BC_mm=geometry.BC_mm, s0_mm=geometry.s0_mm, rate_mm_s=geometry.rate_mm_s,
+        stroke_time_s=geometry.stroke_time_s)
+
+
+def times_at_delta_s(sweep: DeltaSweep, target_rad: Any) -> Any:
+    """When delta reaches ``target_rad`` (mod 2 pi) within the stroke, in s; NaN if never.
+
+    beta turns monotonically with s on one assembly branch of triangle ABC, so each target is
+    reached at most once (|sweep| < pi); the length there is |C + BC u(beta) - A|.
+    """
+    sense = np.copysign(1.0, sweep.sweep_rad)
+    # The turn from delta0 to the target, in the sense the block turns.
+    turn = sense * np.mod(sense * (target_rad - sweep.delta0_rad), 2.0 * np.pi)
+    beta = sweep.delta0_rad + turn - sweep.delta_off_rad
+    s = np.hypot(sweep.C_x_mm + sweep.BC_mm * np.cos(beta) - sweep.A_x_mm,
+                 sweep.C_y_mm + sweep.BC_mm * np.sin(beta) - sweep.A_y_mm)
+    t = np.clip((s - sweep.s0_mm) / sweep.rate_mm_s, 0.0, sweep.stroke_time_s)
+    return np.where(np.abs(turn) < np.abs(sweep.sweep_rad), t, np.nan)
+
+
+def d2_stationary_times_s(sweep: DeltaSweep) -> tuple[Any, Any]:
+    """Times (s) of the interior maximum and minimum of d2, where delta = zeta, zeta + pi.
+
+    NaN where the stroke does not reach them; the extremes are then at its ends.
+    """
+    return (times_at_delta_s(sweep, sweep.zeta_rad),
+            times_at_delta_s(sweep, sweep.zeta_rad + np.pi))
+
+
+def reach_times_s(sweep: DeltaSweep, d2_mm: Any) -> tuple[Any, Any]:
+    """The (at most two) times (s) at which d2 equals ``d2_mm`` over the stroke; NaN if not.
+
+    From d2^2 = R^2 + CI^2 + 2 CI R cos(delta - zeta) (module docstring).
+    """
+    c = (d2_mm * d2_mm - sweep.R_mm ** 2 - sweep.CI_mm ** 2) / (2.0 * sweep.CI_mm * sweep.R_mm)
+    with np.errstate(invalid='ignore'):
+        half = np.arccos(c)                  # NaN where |c| > 1: d2 never takes that value
+    return (times_at_delta_s(sweep, sweep.zeta_rad + half),
+            times_at_delta_s(sweep, sweep.zeta_rad - half))
 
 
 def d2_extremes(geometry: Geometry) -> D2Extremes:
     """The exact extremes of d2 over the stroke and their times (see the module docstring)."""
-    k = geometry.solver_constants
-    t_end = geometry.stroke_time_s
-    betas = beta_rad(geometry, np.array([geometry.s0_mm, geometry.s_end_mm]))
-    delta0 = float(betas[0]) + k.delta_off_rad
-    sweep = math.remainder(float(betas[1] - betas[0]), 2.0 * math.pi)  # |sweep| < pi
-    zeta = math.atan2(k.cy - k.gy, k.cx - k.gx)
-    times = [0.0, t_end]
-    for target in (zeta, zeta + math.pi):
-        # The turn from delta0 to the target, in the sense the block turns.
-        turn = math.copysign((math.copysign(1.0, sweep) * (target - delta0)) % (2 * math.pi),
-                             sweep)
-        if abs(turn) < abs(sweep):
-            s = _s_of_beta_mm(geometry, delta0 + turn - k.delta_off_rad)
-            times.append(min(max((s - geometry.s0_mm) / geometry.rate_mm_s, 0.0), t_end))
+    stationary = d2_stationary_times_s(delta_sweep(geometry))
+    times = [0.0, geometry.stroke_time_s, *(float(t) for t in stationary if np.isfinite(t))]
     t = np.array(times)
     d2 = d2_mm(geometry, geometry.s_at(t))
     i_max, i_min = int(np.argmax(d2)), int(np.argmin(d2))
@@ -134,8 +252,8 @@ def _bisect(fun: Callable[[FloatArray], FloatArray], lo: FloatArray, hi: FloatAr
 def violation_intervals_s(geometry: Geometry, g_mm: float, h_mm: float,
                           gamma_min_deg: float) -> tuple[tuple[float, float], ...]:
     """The time intervals (s) of the stroke in which mu_H leaves [gamma, 180 - gamma]."""
-    d_hi = reach_for_angle_mm(g_mm, h_mm, 180.0 - gamma_min_deg)  # Eq. (36) boundary
-    d_lo = reach_for_angle_mm(g_mm, h_mm, gamma_min_deg)          # Eq. (37) boundary
+    d_hi = float(reach_for_angle_mm(g_mm, h_mm, 180.0 - gamma_min_deg))  # Eq. (36) boundary
+    d_lo = float(reach_for_angle_mm(g_mm, h_mm, gamma_min_deg))          # Eq. (37) boundary
 
     def margin(t_s: FloatArray) -> FloatArray:
         d2 = d2_mm(geometry, geometry.s_at(t_s))

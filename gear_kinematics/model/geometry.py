@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cached_property
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -130,25 +130,36 @@ class SolverConstants(NamedTuple):
     offsets: tuple[tuple[float, float], ...]
 
 
-def _polar(r: float, angle_rad: float) -> tuple[float, float]:
-    return r * math.cos(angle_rad), r * math.sin(angle_rad)
+def _polar(r: Any, angle_rad: Any, xp: Any = math) -> tuple[Any, Any]:
+    return r * xp.cos(angle_rad), r * xp.sin(angle_rad)
+
+
+def block_offsets(g: Any, xp: Any = math) -> dict[str, tuple[Any, Any]]:
+    """Offsets from C of the block joints at beta = 0, by joint name, in mm.
+
+    ``g`` is a :class:`Geometry`, or anything with its BC_mm ... KL_mm and theta_deg, phi_deg,
+    psi_deg attributes: with ``xp=numpy`` those may be arrays, real or complex (one value per
+    sampled geometry, see :mod:`gear_kinematics.model.sensitivity`).
+    """
+    # v * (pi / 180) is math.radians(v) to the bit, and complex-safe (numpy's radians is not).
+    theta, phi, psi = (v * (xp.pi / 180.0) for v in (g.theta_deg, g.phi_deg, g.psi_deg))
+    delta = theta - phi                      # Eq. (11) at beta = 0: direction of CI
+    tau = delta + xp.pi / 2 - psi            # Eq. (28): direction of EF
+    sigma = tau + xp.pi / 2                  # Eq. (29): direction of FK
+    b = (g.BC_mm, 0.0 * g.BC_mm)
+    d = _polar(g.CD_mm, -phi, xp)            # Eqs. (7)-(8)
+    i = _polar(g.CI_mm, delta, xp)           # Eqs. (9)-(10)
+    j = _polar(g.CD_mm * xp.cos(theta), delta, xp)   # Eqs. (15)-(16): CJ = CD cos(theta)
+    je = _polar(g.JE_mm, delta - xp.pi / 2, xp)  # Eqs. (17)-(18): JE is normal to CI
+    e = (j[0] + je[0], j[1] + je[1])
+    ef = _polar(g.EF_mm, tau, xp)
+    f = (e[0] + ef[0], e[1] + ef[1])
+    fk = _polar(g.KL_mm / 2, sigma, xp)      # F is at mid-span of KL
+    k = (f[0] + fk[0], f[1] + fk[1])
+    l_ = (f[0] - fk[0], f[1] - fk[1])
+    return {'B': b, 'D': d, 'E': e, 'F': f, 'I': i, 'J': j, 'K': k, 'L': l_}
 
 
 def _block_offsets_mm(g: Geometry) -> npt.NDArray[np.float64]:
-    theta, phi, psi = (math.radians(v) for v in (g.theta_deg, g.phi_deg, g.psi_deg))
-    delta = theta - phi                      # Eq. (11) at beta = 0: direction of CI
-    tau = delta + math.pi / 2 - psi          # Eq. (28): direction of EF
-    sigma = tau + math.pi / 2                # Eq. (29): direction of FK
-    b = (g.BC_mm, 0.0)
-    d = _polar(g.CD_mm, -phi)                # Eqs. (7)-(8)
-    i = _polar(g.CI_mm, delta)               # Eqs. (9)-(10)
-    j = _polar(g.CJ_mm, delta)               # Eqs. (15)-(16)
-    je = _polar(g.JE_mm, delta - math.pi / 2)  # Eqs. (17)-(18): JE is normal to CI
-    e = (j[0] + je[0], j[1] + je[1])
-    ef = _polar(g.EF_mm, tau)
-    f = (e[0] + ef[0], e[1] + ef[1])
-    fk = _polar(g.KL_mm / 2, sigma)          # F is at mid-span of KL
-    k = (f[0] + fk[0], f[1] + fk[1])
-    l_ = (f[0] - fk[0], f[1] - fk[1])
-    by_name = {'B': b, 'D': d, 'E': e, 'F': f, 'I': i, 'J': j, 'K': k, 'L': l_}
+    by_name = block_offsets(g)
     return np.array([by_name[name] for name in BLOCK_JOINTS], dtype=float)

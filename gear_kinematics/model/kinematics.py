@@ -164,6 +164,7 @@ class _ScalarOps:
 
     sqrt = staticmethod(math.sqrt)
     atan2 = staticmethod(math.atan2)
+    fabs = staticmethod(abs)
 
     @staticmethod
     def require(ok: Any, s: Any, reason: Loop) -> None:
@@ -198,26 +199,32 @@ class _ScalarOps:
 class _ArrayOps:
     """Numpy operations over a leading stations axis, writing into preallocated outputs.
 
-    One instance covers one window of stations: ``vectors`` are the (9, 2, n) position,
-    velocity and acceleration views and ``angle``, ``rate`` the (9, n) views it fills.
+    One instance covers one window of stations: ``vectors`` are the (9, 2, *n) position,
+    velocity and acceleration views and ``angle``, ``rate`` the (9, *n) views it fills (n the
+    shape of the stations, (n,) for one geometry, (geometries, stations) for many). With
+    ``ok`` (a boolean view of shape n), a loop that does not close is recorded there instead
+    of raised, and the stations concerned are left to hold NaN (see :func:`solve_stations`).
     """
 
     sqrt = staticmethod(np.sqrt)
-    atan2 = staticmethod(np.arctan2)
+    atan2: Any = staticmethod(np.arctan2)     # Any: the complex-step subclass replaces them
+    fabs: Any = staticmethod(np.abs)
 
-    __slots__ = ('vectors', 'angle', 'rate')
+    __slots__ = ('vectors', 'angle', 'rate', 'ok')
 
     def __init__(self, vectors: tuple[FloatArray, FloatArray, FloatArray], angle: FloatArray,
-                 rate: FloatArray) -> None:
+                 rate: FloatArray, ok: npt.NDArray[np.bool_] | None = None) -> None:
         self.vectors = vectors
         self.angle = angle
         self.rate = rate
+        self.ok = ok
 
-    @staticmethod
-    def require(ok: Any, s: Any, reason: str) -> None:
-        if not np.all(ok):
+    def require(self, ok: Any, s: Any, reason: Loop) -> None:
+        if self.ok is not None:
+            self.ok &= ok
+        elif not np.all(ok):
             station = int(np.argmin(ok))
-            raise AssemblyError(station, float(s[station]), reason)
+            raise AssemblyError(station, float(s[station].real), reason)
 
     def block(self, k: SolverConstants, cb: FloatArray, sb: FloatArray, bd: FloatArray,
               bdd: FloatArray) -> tuple[FloatArray, ...]:
@@ -225,8 +232,7 @@ class _ArrayOps:
         # (8, n) product lands in an output row: rows not yet final serve as scratch, so no
         # (8, n) temporary is allocated.
         pos, vel, acc = self.vectors
-        ox = np.array([o[0] for o in k.offsets])[:, None]
-        oy = np.array([o[1] for o in k.offsets])[:, None]
+        ox, oy = _offset_columns(k, cb.ndim)
         rx, ry = pos[:_N_BLOCK, 0], pos[:_N_BLOCK, 1]    # r = P - C until C is added last
         vx, vy, ax, ay = vel[:_N_BLOCK, 0], vel[:_N_BLOCK, 1], acc[:_N_BLOCK, 0], acc[:_N_BLOCK, 1]
         np.multiply(ox, cb, out=rx)
@@ -262,30 +268,155 @@ class _ArrayOps:
 _CHUNK = 8192
 
 
-def _solve_arrays(k: SolverConstants, s: FloatArray, sd: FloatArray, sdd: FloatArray
-                  ) -> tuple[FloatArray, ...]:
-    """Run the kernel over ``s`` in windows of :data:`_CHUNK` stations into full outputs."""
+def _solve_arrays(k: SolverConstants, s: Any, sd: Any, sdd: Any,
+                  ok: npt.NDArray[np.bool_] | None = None) -> tuple[Any, ...]:
+    """Run the kernel over ``s`` in windows of about :data:`_CHUNK` stations into full outputs.
+
+    ``s`` has shape (n,) or (rows, columns); then each window is a band of rows, and array
+    constants of ``k`` (shape (rows, 1) or (rows, columns), see :func:`solve_stations`) are
+    windowed with it. With ``ok``, failed loop closures are recorded there, not raised.
+    """
     n = s.shape[0]
-    vectors = (np.empty((_N_JOINTS, 2, n)), np.empty((_N_JOINTS, 2, n)),
-               np.empty((_N_JOINTS, 2, n)))
-    angle = np.empty((_N_ANGLES, n))
-    rate = np.empty((_N_ANGLES, n))
-    scalars = np.empty((4, n))                      # d2, d2_rate, mu_h, mu_b
+    shape = s.shape
+    dtype = np.result_type(s, *(v for v in _array_constants(k)))
+    vectors = (np.empty((_N_JOINTS, 2, *shape), dtype), np.empty((_N_JOINTS, 2, *shape), dtype),
+               np.empty((_N_JOINTS, 2, *shape), dtype))
+    angle = np.empty((_N_ANGLES, *shape), dtype)
+    rate = np.empty((_N_ANGLES, *shape), dtype)
+    scalars = np.empty((4, *shape), dtype)                      # d2, d2_rate, mu_h, mu_b
+    ops_type = _ComplexStepOps if np.issubdtype(dtype, np.complexfloating) else _ArrayOps
+    rows = max(1, _CHUNK // max(1, math.prod(shape[1:])))
+    per_row = any(True for _ in _array_constants(k))
     try:
-        for i in range(0, n, _CHUNK):
-            w = slice(i, i + _CHUNK)
-            ops = _ArrayOps((vectors[0][..., w], vectors[1][..., w], vectors[2][..., w]),
-                            angle[:, w], rate[:, w])
-            out = _kernel(k, s[w], sd[w], sdd[w], ops)
+        for i in range(0, n, rows):
+            w = slice(i, i + rows)
+            ops = ops_type((vectors[0][:, :, w], vectors[1][:, :, w], vectors[2][:, :, w]),
+                           angle[:, w], rate[:, w], None if ok is None else ok[w])
+            out = _kernel(_window(k, w, n) if per_row else k, s[w], sd[w], sdd[w], ops)
             scalars[:, w] = out[5:]
     except AssemblyError:
-        if n <= _CHUNK:
+        if n <= rows:
             raise
         # Report what one pass over all stations reports: the first station that fails the
         # first check (triangle ABC before the dyad), not the first failing window.
-        _kernel(k, s, sd, sdd, _ArrayOps(vectors, angle, rate))
+        _kernel(k, s, sd, sdd, ops_type(vectors, angle, rate))
         raise
     return (*vectors, angle, rate, scalars[0], scalars[1], scalars[2], scalars[3])
+
+
+def _array_constants(k: SolverConstants) -> Iterator[Any]:
+    """The constants of ``k`` that are arrays (per-station geometry), offsets included."""
+    for name in k._fields:
+        value = getattr(k, name)
+        if isinstance(value, np.ndarray):
+            yield value
+    for pair in k.offsets:
+        for value in pair:
+            if isinstance(value, np.ndarray):
+                yield value
+
+
+def _window(k: SolverConstants, w: slice, n: int) -> SolverConstants:
+    """``k`` with its per-row array constants cut to the rows ``w`` (scalars as they are)."""
+    def cut(value: Any) -> Any:
+        if isinstance(value, np.ndarray) and value.ndim and value.shape[0] == n:
+            return value[w]
+        return value
+
+    fields = {name: cut(getattr(k, name)) for name in k._fields if name != 'offsets'}
+    return k._replace(offsets=tuple((cut(x), cut(y)) for x, y in k.offsets), **fields)
+
+
+def _offset_columns(k: SolverConstants, ndim: int) -> tuple[Any, Any]:
+    """The block offsets as two (8, ...) arrays broadcasting against stations of ``ndim``."""
+    ox = np.array(np.broadcast_arrays(*(o[0] for o in k.offsets)))
+    oy = np.array(np.broadcast_arrays(*(o[1] for o in k.offsets)))
+    if ox.ndim == 1:                                   # one geometry: the same for every station
+        ox = ox.reshape(-1, *(1,) * ndim)
+        oy = oy.reshape(-1, *(1,) * ndim)
+    return ox, oy
+
+
+def _atan2_complex_step(y: Any, x: Any) -> Any:
+    """atan2 continued to complex arguments with an infinitesimal imaginary part.
+
+    The real part is atan2 of the real parts; the imaginary part carries the first-order
+    derivative, (x y' - y x') / (x^2 + y^2), as complex-step differentiation needs.
+    """
+    xr, yr = np.real(x), np.real(y)
+    return np.arctan2(yr, xr) + 1j * ((xr * np.imag(y) - yr * np.imag(x)) / (xr * xr + yr * yr))
+
+
+def _fabs_complex_step(z: Any) -> Any:
+    """|z| continued to complex z with an infinitesimal imaginary part: z sign(Re z)."""
+    return np.where(np.real(z) < 0.0, -z, z)
+
+
+class _ComplexStepOps(_ArrayOps):
+    """The array operations on complex inputs, for complex-step derivatives of the kernel."""
+
+    __slots__ = ()
+    atan2 = staticmethod(_atan2_complex_step)
+    fabs = staticmethod(_fabs_complex_step)
+
+
+class StationState(NamedTuple):
+    """The raw kernel state at stations of shape n (see :func:`solve_stations`).
+
+    Units as in :class:`Solution`. ``position``, ``velocity``, ``acceleration`` have shape
+    (9, 2, *n), rows in :data:`STORAGE_ORDER`; ``angle_deg`` and ``angle_rate_deg_s`` (9, *n)
+    in :data:`ANGLES` order; the rest shape n. ``ok`` is False where a loop did not close:
+    every other value of such a station is meaningless (NaN or not) and must not be used.
+    """
+
+    position: Any
+    velocity: Any
+    acceleration: Any
+    angle_deg: Any
+    angle_rate_deg_s: Any
+    d2_mm: Any
+    d2_rate_mm_s: Any
+    mu_H_deg: Any
+    mu_B_deg: Any
+    ok: npt.NDArray[np.bool_]
+
+
+def solve_stations(constants: SolverConstants, s_mm: npt.ArrayLike,
+                   s_dot_mm_s: npt.ArrayLike = 0.0, s_ddot_mm_s2: npt.ArrayLike = 0.0
+                   ) -> StationState:
+    """The kernel over many geometries at once, reporting (not raising) assembly failures.
+
+    Parameters
+    ----------
+    constants : SolverConstants
+        Constants of one geometry (floats), or of many: then each field may be an array that
+        broadcasts against ``s_mm`` with the same number of dimensions, e.g. shape
+        (geometries, 1) for stations of shape (geometries, stations). Complex values (an
+        infinitesimal imaginary part in a parameter or in s) give complex-step derivatives.
+    s_mm : array-like, shape (n,) or (geometries, stations)
+        Actuator lengths in mm, real or complex.
+    s_dot_mm_s, s_ddot_mm_s2 : array-like
+        Their time derivatives (mm/s, mm/s^2), broadcast against ``s_mm``.
+
+    Returns
+    -------
+    StationState
+        With ``ok`` the mask of the stations at which both loops close.
+    """
+    s = np.asarray(s_mm)
+    if s.ndim not in (1, 2):
+        raise ValueError(f's_mm must have shape (n,) or (geometries, stations), got {s.shape}')
+    for value in _array_constants(constants):
+        if value.ndim != s.ndim:
+            raise ValueError(f'array constants must have {s.ndim} dimensions like s_mm, '
+                             f'got shape {value.shape}')
+    sd = np.broadcast_to(np.asarray(s_dot_mm_s), s.shape)
+    sdd = np.broadcast_to(np.asarray(s_ddot_mm_s2), s.shape)
+    ok = np.ones(s.shape, dtype=bool)
+    with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
+        state = _solve_arrays(constants, s, sd, sdd, ok)
+    ok &= np.isfinite(s)
+    return StationState._make((*state, ok))
 
 
 def _kernel(k: SolverConstants, s: Any, sd: Any, sdd: Any, ops: Any) -> tuple[Any, ...]:
@@ -365,8 +496,8 @@ def _kernel(k: SolverConstants, s: Any, sd: Any, sdd: Any, ops: Any) -> tuple[An
     position, velocity, acceleration, angle, rate = ops.finish(
         rows, ((hx, hy), (hvx, hvy), (hax, hay)), angles, rates)
     d2_rate = (gix * ivx + giy * ivy) / d2
-    mu_b = ops.atan2(abs(cr_b), m_dot_w) * _DEG     # between B->A and B->C
-    mu_h = ops.atan2(abs(cr_h), px * qx + py * qy) * _DEG  # between H->G and H->I
+    mu_b = ops.atan2(ops.fabs(cr_b), m_dot_w) * _DEG     # between B->A and B->C
+    mu_h = ops.atan2(ops.fabs(cr_h), px * qx + py * qy) * _DEG  # between H->G and H->I
     return position, velocity, acceleration, angle, rate, d2, d2_rate, mu_h, mu_b
 
 
