@@ -263,7 +263,8 @@ class LiveView:
     @property
     def url(self) -> str:
         """The address to open in the Foxglove app (Open connection, Foxglove WebSocket)."""
-        return f'ws://{self.host}:{self.port}'
+        host = f'[{self.host}]' if ':' in self.host else self.host  # an IPv6 address
+        return f'ws://{host}:{self.port}'
 
     def publish(self, topic: str, data: bytes | bytearray | memoryview, log_time_ns: int) -> None:
         """Serve one CDR message of a node topic; a no-op for a topic not in ``topics``.
