@@ -81,6 +81,9 @@ def format_dyad_report(report: DyadReport) -> str:
 
 
 def _cmd_dyad(args: argparse.Namespace) -> int:
+    if args.tolerance:
+        from gear_kinematics.cli.tolerance import run_dyad_tolerance
+        return run_dyad_tolerance(args)
     geometry = load_geometry(args.config)
     report = analyse_dyad(geometry, args.gamma_min)
     if args.plot:
@@ -134,11 +137,13 @@ def build_parser() -> argparse.ArgumentParser:
                       help='minimum transmission angle (default: dyad.gamma_min_deg)')
     dyad.add_argument('--json', action='store_true', help='print one JSON object')
     dyad.add_argument('--plot', metavar='F.png', help='draw the admissible (g, h) domain')
+    from gear_kinematics.cli import tolerance
+    tolerance.add_dyad_tolerance_flags(dyad)
     dyad.set_defaults(func=_cmd_dyad)
 
     # One module of cli/ per further command, each with register(commands, config_help).
     from gear_kinematics.cli import analyze, compare, plot, recover
-    for command in (compare, plot, analyze, recover):
+    for command in (compare, plot, analyze, recover, tolerance):
         command.register(sub, config_help)
     from gear_kinematics.cli.rig import add_rig_parser
     add_rig_parser(sub, config_help)

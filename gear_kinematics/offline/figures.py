@@ -356,3 +356,88 @@ def write_figures(geometry: Geometry, out_dir: str | os.PathLike[str],
                 paths.append(plot_compared_quantity(sweep, geometry, comparisons, quantity,
                                                     out / name))
     return Figures(tuple(paths))
+
+
+# --- Tolerance analysis (issue 13): tornado chart and histograms ------------------------------
+
+def plot_tornado(bars: dict[str, float], path: Path, *, xlabel: str, title: str) -> Path:
+    """A tornado chart: one horizontal bar per parameter, the largest magnitude on top.
+
+    ``bars`` maps parameter name -> signed value (a sensitivity, or a sensitivity times the
+    parameter's tolerance); zero bars are left out.
+    """
+    plt = _pyplot()
+    items = sorted(((p, v) for p, v in bars.items() if v != 0.0), key=lambda kv: abs(kv[1]))
+    fig, ax = plt.subplots(figsize=(7.0, 0.32 * max(len(items), 3) + 1.4), dpi=_DPI)
+    names = [p for p, _ in items]
+    values = [v for _, v in items]
+    colours = ['tab:red' if v < 0.0 else 'tab:blue' for v in values]
+    ax.barh(range(len(items)), values, color=colours)
+    ax.set_yticks(range(len(items)), names, fontsize=8)
+    ax.axvline(0.0, color='k', linewidth=0.8)
+    ax.set_xlabel(xlabel)
+    ax.set_title(title, fontsize=10)
+    ax.grid(True, axis='x', alpha=0.3)
+    return _save(fig, path)
+
+
+def _limit_line(ax: Any, values: np.ndarray, x: float, colour: str, style: str, label: str
+                ) -> None:
+    """A vertical limit line; one far off the data's range is named in the legend only."""
+    if values.size:
+        lo, hi = float(values.min()), float(values.max())
+        span = max(hi - lo, 1e-9)
+        if not lo - 3.0 * span <= x <= hi + 3.0 * span:
+            distance = lo - x if x < lo else x - hi
+            ax.plot([], [], color=colour, linestyle=style,
+                    label=f'{label}: off scale, {distance:.3g} from the nearest sample')
+            return
+    ax.axvline(x, color=colour, linestyle=style, linewidth=1.5, label=label)
+
+
+def _failures_note(samples: int, failures: int) -> str:
+    return f'{samples} samples; {failures} that cannot assemble left out'
+
+
+def plot_stretch_margin_histogram(margin_mm: np.ndarray, path: Path, *, nominal_mm: float,
+                                  samples: int, failures: int) -> Path:
+    """Histogram of the wheel-down stretch margin g + h - d2, with the dead-centre line at 0."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7.0, 4.2), dpi=_DPI)
+    if margin_mm.size:
+        ax.hist(margin_mm, bins=80, color='tab:blue', alpha=0.75)
+    ax.axvline(0.0, color='tab:red', linewidth=1.5, label='stretch dead centre (margin 0)')
+    ax.axvline(nominal_mm, color='k', linestyle='--', linewidth=1.0,
+               label=f'nominal {nominal_mm:.2f} mm')
+    ax.set_xlabel('stretch margin g + h - d2 at wheel-down [mm]')
+    ax.set_ylabel('geometries')
+    ax.set_title(f'Stretch margin under tolerances ({_failures_note(samples, failures)})',
+                 fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_mu_h_extremes_histogram(mu_max_deg: np.ndarray, mu_min_deg: np.ndarray, path: Path,
+                                 *, gamma_min_deg: float, samples: int, failures: int) -> Path:
+    """Histograms of the largest and smallest interior angle at H over each stroke.
+
+    With the gamma_min band's limits (gamma_min, 180 - gamma_min) and the dead centres
+    (0 and 180 deg).
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(10.0, 4.2), dpi=_DPI)
+    for ax, values, label, limit, dead in (
+            (axes[0], mu_min_deg, 'min mu_H over the stroke', gamma_min_deg, 0.0),
+            (axes[1], mu_max_deg, 'max mu_H over the stroke', 180.0 - gamma_min_deg, 180.0)):
+        if values.size:
+            ax.hist(values, bins=80, color='tab:blue', alpha=0.75)
+        _limit_line(ax, values, limit, 'tab:orange', '--', f'gamma_min limit {limit:g} deg')
+        _limit_line(ax, values, dead, 'tab:red', '-', f'dead centre {dead:g} deg')
+        ax.set_xlabel(f'{label} [deg]')
+        ax.set_ylabel('geometries')
+        ax.legend(fontsize=8)
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(f'Interior angle at H under tolerances ({_failures_note(samples, failures)})',
+                 fontsize=10)
+    return _save(fig, path)

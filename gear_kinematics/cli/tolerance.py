@@ -1,0 +1,319 @@
+"""`gear-kinematics sensitivity`, `tolerance` and `dyad --tolerance` (issue 13).
+
+``sensitivity`` prints the exact first-order derivatives of the dyad's quantities with respect
+to every geometry parameter (:mod:`gear_kinematics.model.sensitivity`); ``tolerance`` runs
+the Monte Carlo analysis over the ``tolerances`` section of a geometry file
+(:mod:`gear_kinematics.model.tolerance`); ``dyad --tolerance`` sizes the corrective pair of
+Eq. 38 for a yield. matplotlib is imported only when a plot is asked for.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from gear_kinematics.cli.argtypes import bounded
+from gear_kinematics.errors import UsageError
+from gear_kinematics.model.config import Config, load_config, TOLERANCES_CONFIG_NAME
+from gear_kinematics.model.dyad import analyse_dyad
+from gear_kinematics.model.geometry import Geometry
+from gear_kinematics.model.sensitivity import (
+    PARAMETERS,
+    QUANTITIES,
+    scaled_sensitivities,
+    Sensitivity,
+    sensitivity,
+    station_sensitivities,
+)
+from gear_kinematics.model.tolerance import (
+    DISTRIBUTION_KEYS,
+    size_dyad_for_yield,
+    tolerance_analysis,
+    ToleranceReport,
+    Tolerances,
+    YieldSizing,
+)
+
+DEFAULT_SAMPLES = 10_000
+DEFAULT_STATIONS = 500
+DEFAULT_YIELD = 0.9973            # the 3-sigma yield of a normal deviation
+DEFAULT_SIZING_SAMPLES = 100_000
+_TOLERANCE_CONFIG_HELP = ('geometry YAML with a tolerances section (default: the packaged '
+                          f'{TOLERANCES_CONFIG_NAME})')
+
+
+def _config_with_tolerances(path: str | None) -> tuple[Config, Tolerances]:
+    config = load_config(path, default=TOLERANCES_CONFIG_NAME)
+    if config.tolerances is None:
+        raise UsageError(f'{path}: no tolerances section (see the packaged '
+                         f'{TOLERANCES_CONFIG_NAME})')
+    return config, config.tolerances
+
+
+# --- sensitivity -------------------------------------------------------------------------------
+
+def format_sensitivity(name: str, t_s: float | None, sens: Sensitivity) -> str:
+    """One station's table: a row of values, then one row of derivatives per parameter."""
+    when = '' if t_s is None else f't = {t_s:.3f} s, '
+    widths = {q: max(len(q), 10) + 2 for q in QUANTITIES}
+    lines = [f'station {name}: {when}s = {sens.s_mm:.3f} mm '
+             '(derivatives per mm or per degree of the parameter)',
+             f'{"":<14}' + ''.join(f'{q:>{widths[q]}}' for q in QUANTITIES),
+             f'{"value":<14}' + ''.join(f'{sens.value[q]:>{widths[q]}.5g}' for q in QUANTITIES)]
+    for p in PARAMETERS:
+        lines.append(f'{"d/d " + p:<14}' + ''.join(f'{sens.d[q][p]:>{widths[q]}.5g}'
+                                                  for q in QUANTITIES))
+    return '\n'.join(lines)
+
+
+def _tornado(geometry: Geometry, tolerances: Tolerances | None, sens: Sensitivity,
+             path: str) -> Path:
+    from gear_kinematics.offline.figures import plot_tornado
+    bounds = None if tolerances is None else tolerances.bounds
+    bars = scaled_sensitivities(sens, 'stretch_margin_mm', bounds)
+    if bounds is None:
+        label = 'd(stretch margin)/dP [mm per mm or per deg]'
+    else:
+        label = 'd(stretch margin)/dP x tolerance of P [mm]'
+    return plot_tornado(bars, Path(path), xlabel=label,
+                        title=f'Wheel-down stretch margin {sens.value["stretch_margin_mm"]:.2f} mm'
+                        ': first-order sensitivities')
+
+
+def run_sensitivity(args: argparse.Namespace) -> int:
+    """Run ``gear-kinematics sensitivity``."""
+    config = load_config(args.config)
+    geometry = config.geometry
+    if args.s_mm is not None:
+        sens = sensitivity(geometry, args.s_mm)
+        if args.json:
+            print(json.dumps({'s_mm': sens.s_mm, 'quantities': sens.json_quantities()}))
+        else:
+            print(format_sensitivity(f's = {args.s_mm:g} mm', None, sens))
+        wheel_down = sensitivity(geometry, geometry.s0_mm) if args.plot else None
+    else:
+        found = station_sensitivities(geometry)
+        if args.json:
+            print(json.dumps({'stations': [
+                {'name': st.name, 's_mm': st.s_mm, 'quantities': se.json_quantities()}
+                for st, se in found]}))
+        else:
+            print('\n\n'.join(format_sensitivity(st.name, st.t_s, se) for st, se in found))
+        wheel_down = found[0][1]
+    if args.plot and wheel_down is not None:
+        _tornado(geometry, config.tolerances, wheel_down, args.plot)
+        if not args.json:
+            print(f'tornado chart of the wheel-down stretch margin written to {args.plot}')
+    return 0
+
+
+# --- tolerance ---------------------------------------------------------------------------------
+
+_LABELS = {
+    'stretch_margin_mm': ('stretch margin at wheel-down', 'mm'),
+    'fold_margin_mm': ('fold margin at min d2', 'mm'),
+    'mu_H_max_deg': ('max mu_H', 'deg'),
+    'mu_H_min_deg': ('min mu_H', 'deg'),
+    'H_x_mm_at_up': ('H_x at wheel-up', 'mm'),
+    'F_y_mm_at_up': ('F_y at wheel-up', 'mm'),
+}
+
+
+def _fmt(value: float | None, spec: str = '.3f') -> str:
+    return 'n/a' if value is None else format(value, spec)
+
+
+def format_tolerance_report(report: ToleranceReport, config_name: str) -> str:
+    """The readable summary of a Monte Carlo tolerance analysis."""
+    tol = report.tolerances
+    spread = (f'normal, tolerance = {tol.k_sigma:g} sigma' if tol.distribution == 'normal'
+              else 'uniform within +- tolerance')
+    n = report.samples
+    vt = report.violation_time_s
+    lines = [
+        f'Tolerance analysis of {config_name}: {n} geometries ({spread}), seed {report.seed}, '
+        f'{report.stations} stations each',
+        f'  cannot assemble somewhere on the stroke: {report.assembly_failures} '
+        f'({100 * report.assembly_failures / n:.2f} %), left out of the distributions',
+        f'  dyad at or past a dead centre: {report.dead_centres} '
+        f'({100 * report.dead_centres / n:.2f} %)',
+        f'  mu_H outside the gamma_min band somewhere: {report.criterion_violations} '
+        f'({100 * report.criterion_violations / n:.2f} %); time outside: mean '
+        f'{_fmt(vt["mean"])} s, p50 {_fmt(vt["p50"])} s, p99 {_fmt(vt["p99"])} s, '
+        f'max {_fmt(vt["max"])} s',
+        f'  {"quantity":<36}{"nominal":>10}{"mean":>10}{"std":>9}{"p0.1":>10}{"p99.9":>10}'
+        f'{"worst low":>11}{"worst high":>11}',
+    ]
+    for key in DISTRIBUTION_KEYS:
+        label, unit = _LABELS[key]
+        d = report.distributions[key]
+        w = report.worst_case[key]
+        lines.append(f'  {label + " [" + unit + "]":<36}{_fmt(d["nominal"]):>10}'
+                     f'{_fmt(d["mean"]):>10}{_fmt(d["std"]):>9}{_fmt(d["p0_1"]):>10}'
+                     f'{_fmt(d["p99_9"]):>10}{w["low"]:>11.3f}{w["high"]:>11.3f}')
+    top = sorted(report.contributions.items(), key=lambda kv: -kv[1])[:5]
+    lines.append('  variance of the stretch margin (first order), largest shares: '
+                 + ', '.join(f'{p} {100 * v:.1f} %' for p, v in top))
+    return '\n'.join(lines)
+
+
+def _tolerance_plots(report: ToleranceReport, geometry: Geometry, out: str) -> list[Path]:
+    from gear_kinematics.offline.figures import (
+        plot_mu_h_extremes_histogram,
+        plot_stretch_margin_histogram,
+        plot_tornado,
+    )
+    directory = Path(out)
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f'cannot create {directory}: {exc.strerror or exc}') from None
+    o = report.outcomes
+    ok = o.assembles
+    nominal = report.distributions
+    paths = [
+        plot_stretch_margin_histogram(
+            o.stretch_margin_mm[ok], directory / 'tolerance_stretch_margin.png',
+            nominal_mm=float(nominal['stretch_margin_mm']['nominal'] or math.nan),
+            samples=report.samples, failures=report.assembly_failures),
+        plot_mu_h_extremes_histogram(
+            o.mu_H_max_deg[ok], o.mu_H_min_deg[ok], directory / 'tolerance_mu_H_extremes.png',
+            gamma_min_deg=geometry.gamma_min_deg, samples=report.samples,
+            failures=report.assembly_failures),
+        plot_tornado(
+            {p: report.wheel_down_stretch_d[p] * report.tolerances.bounds[p]
+             for p in PARAMETERS}, directory / 'tolerance_tornado.png',
+            xlabel='d(stretch margin)/dP x tolerance of P [mm]',
+            title='Wheel-down stretch margin: first-order sensitivities x tolerances'),
+    ]
+    return paths
+
+
+def run_tolerance(args: argparse.Namespace) -> int:
+    """Run ``gear-kinematics tolerance``."""
+    config, tolerances = _config_with_tolerances(args.config)
+    report = tolerance_analysis(config.geometry, tolerances, samples=args.samples,
+                                seed=args.seed, stations=args.stations)
+    paths = _tolerance_plots(report, config.geometry, args.plot) if args.plot else []
+    if args.json:
+        print(json.dumps(report.json_dict()))
+    else:
+        print(format_tolerance_report(report, args.config or TOLERANCES_CONFIG_NAME))
+        for path in paths:
+            print(f'  plotted {path}')
+    return 0
+
+
+# --- dyad --tolerance --------------------------------------------------------------------------
+
+def format_yield_sizing(sizing: YieldSizing, tolerances: Tolerances) -> str:
+    """The lines `dyad --tolerance` adds to the dyad report."""
+    spread = (f'normal, tolerance = {tolerances.k_sigma:g} sigma'
+              if tolerances.distribution == 'normal' else 'uniform within +- tolerance')
+    return '\n'.join([
+        f'  under tolerances ({spread}; sized on {sizing.samples} samples, seed {sizing.seed}, '
+        f'yield checked on {sizing.samples} more):',
+        f'    pair for yield {sizing.yield_target:g} (Eq. 38, g - h = '
+        f'{sizing.difference_mm:.3f} mm held): g = {sizing.g_mm:.2f} mm, h = '
+        f'{sizing.h_mm:.2f} mm, span {sizing.span_mm:.2f} mm: yield {sizing.yield_:.5f} '
+        f'+- {sizing.yield_se:.5f}',
+        f'    nominal pair (Eq. 38 on the nominal geometry): g = {sizing.nominal_g_mm:.2f} mm, '
+        f'h = {sizing.nominal_h_mm:.2f} mm, span {sizing.nominal_span_mm:.2f} mm: yield '
+        f'{sizing.nominal_yield:.5f} +- {sizing.nominal_yield_se:.5f}',
+    ])
+
+
+def run_dyad_tolerance(args: argparse.Namespace) -> int:
+    """Run ``gear-kinematics dyad --tolerance``: the dyad report and the pair for a yield."""
+    from gear_kinematics.cli.main import format_dyad_report
+    config, tolerances = _config_with_tolerances(args.config)
+    geometry = config.geometry
+    if args.gamma_min is not None:
+        import dataclasses
+        geometry = dataclasses.replace(geometry, gamma_min_deg=args.gamma_min)
+    report = analyse_dyad(geometry)
+    try:
+        sizing = size_dyad_for_yield(geometry, tolerances, args.yield_target,
+                                     samples=args.samples, seed=args.seed)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if args.plot:
+        from gear_kinematics.offline.figures import plot_dyad_domain
+        try:
+            plot_dyad_domain(report, args.plot)
+        except OSError as exc:
+            raise UsageError(f'cannot write {args.plot}: {exc.strerror or exc}') from None
+    if args.json:
+        print(json.dumps({**report.json_dict(), 'tolerance': sizing.json_dict()}))
+    else:
+        print(format_dyad_report(report))
+        print(format_yield_sizing(sizing, tolerances))
+        if args.plot:
+            print(f'  design domain plotted to {args.plot}')
+    return 0
+
+
+def add_dyad_tolerance_flags(dyad: argparse.ArgumentParser) -> None:
+    """Add ``--tolerance``, ``--yield``, ``--samples`` and ``--seed`` to the dyad command."""
+    dyad.add_argument('--tolerance', action='store_true',
+                      help='size the corrective pair (Eq. 38, g - h held) to meet the criterion '
+                      'with a yield under the tolerances of the config (default config: the '
+                      f'packaged {TOLERANCES_CONFIG_NAME})')
+    dyad.add_argument('--yield', dest='yield_target', metavar='Y', default=DEFAULT_YIELD,
+                      type=bounded(float, low=0.0, high=1.0, low_open=True, high_open=True,
+                                   what='a probability'),
+                      help=f'with --tolerance: the yield to reach (default {DEFAULT_YIELD})')
+    dyad.add_argument('--samples', metavar='N', default=DEFAULT_SIZING_SAMPLES,
+                      type=bounded(int, low=2, what='a whole number'),
+                      help='with --tolerance: Monte Carlo samples for sizing, and as many to '
+                      f'check the yield (default {DEFAULT_SIZING_SAMPLES})')
+    dyad.add_argument('--seed', metavar='K', default=0,
+                      type=bounded(int, low=0, what='a whole number'),
+                      help='with --tolerance: random seed (default 0)')
+
+
+def register(sub: Any, config_help: str) -> None:
+    """Add ``sensitivity`` and ``tolerance`` to the subparsers of the command line."""
+    sens = sub.add_parser(
+        'sensitivity', help='exact first-order sensitivities of the dyad to every parameter',
+        description='Complex-step derivatives of the closed form: d2, mu_H, mu_B, the '
+        'stretch and fold margins and the positions of H and F, with respect to every '
+        f'geometry parameter ({", ".join(PARAMETERS)}), per mm or per degree. Without '
+        '--s-mm: at wheel-down, the minimum of d2 and the extremes of mu_H. For s0_mm the '
+        'station moves with s0: the derivative is dQ/ds there.')
+    sens.add_argument('--config', metavar='F', help=config_help)
+    sens.add_argument('--s-mm', metavar='S', default=None,
+                      type=bounded(float, low=0.0, low_open=True, what='a length in mm'),
+                      help='one station at this actuator length (mm)')
+    sens.add_argument('--json', action='store_true', help='print one JSON object')
+    sens.add_argument('--plot', metavar='F.png',
+                      help='tornado chart of the wheel-down stretch margin (scaled by the '
+                      'tolerances when the config has them)')
+    sens.set_defaults(func=run_sensitivity)
+
+    tol = sub.add_parser(
+        'tolerance', help='Monte Carlo tolerance analysis of the dyad margins',
+        description='Sample geometries from the tolerances section of the config, solve '
+        'each over its own stroke (full state, geometries and stations vectorised '
+        'together) and report the fractions that cannot assemble, reach a dead centre or '
+        'violate the gamma_min criterion, the distributions of the margins and extremes, '
+        'the first-order worst case and the variance shares of the stretch margin.')
+    tol.add_argument('--config', metavar='F', help=_TOLERANCE_CONFIG_HELP)
+    tol.add_argument('--samples', metavar='N', default=DEFAULT_SAMPLES,
+                     type=bounded(int, low=2, what='a whole number'),
+                     help=f'number of sampled geometries (default {DEFAULT_SAMPLES})')
+    tol.add_argument('--seed', metavar='K', default=0,
+                     type=bounded(int, low=0, what='a whole number'),
+                     help='random seed (default 0); the same seed gives the same output')
+    tol.add_argument('--stations', metavar='M', default=DEFAULT_STATIONS,
+                     type=bounded(int, low=2, what='a whole number'),
+                     help=f'stations per stroke, ends included (default {DEFAULT_STATIONS})')
+    tol.add_argument('--json', action='store_true', help='print one JSON object')
+    tol.add_argument('--plot', metavar='DIR',
+                     help='histograms of the stretch margin and of the extremes of mu_H, '
+                     'and the tornado chart, as PNGs in DIR')
+    tol.set_defaults(func=run_tolerance)
+
