@@ -8,7 +8,7 @@
    change, ``gear/position`` on change; MCAP, zstd chunks of 1 MiB, as the Recorder writes.
    The values are the model's, solved vectorised; each topic's payload is serialized once by
    rosbags as a template and the value bytes of every message patched in with numpy at the
-   offsets :func:`gear_kinematics.offline.analyze.cdr_layout` finds, so generation takes seconds.
+   offsets :func:`gear_kinematics.wire.cdr.cdr_layout` finds, so generation takes seconds.
    With ``--keep DIR`` the recording is written there once and reused by later runs.
 2. Times ``python -m gear_kinematics.cli analyze BAG --json`` end to end, in a fresh
    process each time (interpreter start and imports included), ``--repeat`` times, and
@@ -39,15 +39,18 @@ import tempfile
 import time
 from typing import Any
 
+from calibration import calibration_line
 from mcap.writer import CompressionType, Writer
 import numpy as np
 import numpy.typing as npt
 from rosbags.typesys import get_typestore, Stores
 
 import gear_kinematics as gk
-from gear_kinematics.offline import analyze
+from gear_kinematics.offline.analyze import analyze_recording
+from gear_kinematics.offline.recording import read_recording
 from gear_kinematics.ros import diagnostics as health
-from gear_kinematics.wire.si import JOINT_NAMES, M_PER_MM, RAD_PER_DEG
+from gear_kinematics.wire.cdr import cdr_layout
+from gear_kinematics.wire.si import JOINT_NAMES, joint_states_si, M_PER_MM
 
 RATE_HZ = 100
 MARKER_EVERY = 10            # ticks: 10 Hz
@@ -164,7 +167,7 @@ class Payloads:
 
     def __init__(self) -> None:
         self.raw = templates()
-        self.layouts = {topic: analyze.cdr_layout(STORE.fielddefs, type_name, self.raw[topic])
+        self.layouts = {topic: cdr_layout(STORE.fielddefs, type_name, self.raw[topic])
                         for topic, type_name in TOPICS if topic in self.raw}
 
     def rows(self, topic: str, n: int) -> npt.NDArray[np.uint8]:
@@ -199,11 +202,8 @@ def block_payloads(p: Payloads, g: gk.Geometry, ticks: npt.NDArray[np.int64]
 
     rows = p.rows('joint_states', n)
     p.stamp('joint_states', rows, ns)
-    _patch(rows, p.field('joint_states', 'position'), analyze.joint_positions_si(sol), '<f8')
-    rate = sol.angle_rate_deg_s
-    a, b, d, nu, lam = (np.asarray(rate[k]) * RAD_PER_DEG
-                        for k in ('alpha', 'beta', 'delta', 'nu', 'lambda'))
-    velocity = np.stack([s_dot * M_PER_MM, a, b, nu, b - a, lam - d, lam - nu], axis=1)
+    position, velocity = joint_states_si(sol)
+    _patch(rows, p.field('joint_states', 'position'), position, '<f8')
     _patch(rows, p.field('joint_states', 'velocity'), velocity, '<f8')
     out['joint_states'] = rows
 
@@ -315,10 +315,10 @@ def time_cli(path: Path, repeat: int) -> tuple[list[float], dict[str, Any], int]
 def time_phases(path: Path) -> dict[str, float]:
     """Read-and-decode and model-and-compare times, in this process."""
     started = time.perf_counter()
-    recording = analyze.read_recording(path)
+    recording = read_recording(path)
     read_s = time.perf_counter() - started
     started = time.perf_counter()
-    analyze.analyze_recording(recording, gk.load_geometry())
+    analyze_recording(recording, gk.load_geometry())
     return {'read_decode_s': read_s, 'model_compare_s': time.perf_counter() - started}
 
 
@@ -345,6 +345,7 @@ def main() -> int:
     parser.add_argument('--keep', metavar='DIR', help='write the recording here once, reuse it')
     args = parser.parse_args()
 
+    print(calibration_line(), flush=True)
     print(f'python {platform.python_version()}, numpy {np.__version__}, {os.cpu_count()} '
           f'CPUs, load average {os.getloadavg()[0]:.2f} (1 min) at start')
     with tempfile.TemporaryDirectory(prefix='bench_analyze_') as tmp:

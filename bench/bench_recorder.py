@@ -5,14 +5,15 @@ MultiDOFJointTrajectory of the 9 mobile joints and the Float64 input; a MarkerAr
 markers at 10 Hz; a DiagnosticArray of 3 statuses at 1 Hz):
 
 1. CDR serialization per message on the caller's thread, for each type: the recorder's
-   encoder (rosbags' serializer, what ``write`` does with a message object), against
-   ``rclpy.serialization.serialize_message`` alone (fast, but its length is the rmw's
-   estimate, 4 bytes long for a JointState with an empty sequence), rclpy followed by the
-   recorder's trim (what ``write`` does with raw CDR), and mcap_ros2's encoder.
+   :class:`~gear_kinematics.bag.serialize.ObjectSerializer` (rosbags' serializer, what
+   ``write`` does with a message object), against ``rclpy.serialization.serialize_message``
+   (fast, but its length is the rmw's estimate, 4 bytes long for a JointState with an empty
+   sequence). Raw CDR given to ``write`` is recorded as it is: no serialization at all.
 2. Throughput: the mix written as fast as the caller can, until ``close()`` has finished the
    file and metadata.yaml; messages/s and MB/s (CDR bytes, and file bytes after zstd).
 3. The cost of ``write()`` on the caller's thread at the real 1 kHz pace, with the writer
-   thread compressing and fsyncing alongside: median and p99 per topic, in us.
+   thread compressing and fsyncing alongside: median and p99 per topic, in us; once with
+   message objects, once with their CDR bytes (what the node gives it, serialized once).
 
 The machine is shared and noisy: comparisons run interleaved, in alternating order, over
 several rounds, and the table reports medians and ratios of medians, never one bare time.
@@ -33,17 +34,17 @@ import time
 from typing import Any
 
 from builtin_interfaces.msg import Time
+from calibration import calibration_line
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Transform, Twist
-from mcap_ros2._dynamic import serialize_dynamic
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Float64
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from gear_kinematics.bag import bagfile
-from gear_kinematics.bag.writer import _Adapter, _Encoder, _typestore, Recorder, TopicSpec
+from gear_kinematics.bag.serialize import ObjectSerializer
+from gear_kinematics.bag.writer import Recorder, TopicSpec
 from gear_kinematics.model.topology import MOBILE_JOINTS
 
 ROUNDS = 7             # interleaved rounds per comparison; medians over them
@@ -172,35 +173,24 @@ def _per_call_us(fn: Callable[[], Any], calls: int) -> float:
 
 def measure_serialization() -> list[tuple[str, dict[str, float], int, int]]:
     """Median us per message of each way of making CDR, interleaved over ROUNDS rounds."""
-    type_names = list(dict.fromkeys(TYPES[t] for t in MAKERS))
-    store = _typestore(type_names)
-    adapter = _Adapter(store)
+    serializer = ObjectSerializer(dict.fromkeys(TYPES[t] for t in MAKERS))
     rows = []
     for topic, make in MAKERS.items():
         type_name = TYPES[topic]
         msg = make(3)
-        encode = _Encoder(store, adapter, type_name)
-        mcap_ros2 = serialize_dynamic(type_name, bagfile.message_definition(type_name))[
-            type_name]
         candidates: dict[str, Callable[[], Any]] = {
-            'recorder': lambda msg=msg, encode=encode: encode(msg),
+            'recorder': lambda msg=msg, name=type_name: serializer.serialize(msg, name),
             'rclpy': lambda msg=msg: serialize_message(msg),
-            'rclpy+trim': lambda msg=msg, encode=encode: encode(serialize_message(msg)),
-            'mcap_ros2': lambda msg=msg, fn=mcap_ros2: fn(msg),
         }
-        for name, fn in list(candidates.items()):
-            try:
-                _per_call_us(fn, 50)  # warm up (code generation, type support import)
-            except (TypeError, ValueError):  # mcap_ros2 cannot encode rclpy's byte fields
-                del candidates[name]
+        for fn in candidates.values():
+            _per_call_us(fn, 50)  # warm up (code generation, type support import)
         samples: dict[str, list[float]] = {name: [] for name in candidates}
         for r in range(ROUNDS):
             order = list(candidates) if r % 2 == 0 else list(reversed(candidates))
             for name in order:
-                calls = CALLS // 4 if name == 'mcap_ros2' else CALLS
-                samples[name].append(_per_call_us(candidates[name], calls))
+                samples[name].append(_per_call_us(candidates[name], CALLS))
         medians = {name: statistics.median(samples[name]) for name in candidates}
-        exact = len(encode(msg))
+        exact = len(serializer.serialize(msg, type_name))
         rows.append((type_name, medians, exact, len(serialize_message(msg))))
     return rows
 
@@ -233,21 +223,30 @@ def measure_throughput(directory: Path) -> list[dict[str, float]]:
     return runs
 
 
-def measure_paced(directory: Path) -> tuple[dict[str, list[float]], Recorder, float]:
-    """write() timed call by call at the real 1 kHz pace, the writer thread running."""
+def measure_paced(directory: Path, raw: bool) -> tuple[dict[str, list[float]], Recorder,
+                                                     float]:
+    """write() timed call by call at the real 1 kHz pace, the writer thread running.
+
+    With ``raw`` the messages are given as their CDR, serialized beforehand (as the node
+    does, once for publishing and recording), else as message objects.
+    """
     costs: dict[str, list[float]] = {topic: [] for topic in MAKERS}
     templates = {topic: make(0) for topic, make in MAKERS.items()}
+    serializer = ObjectSerializer(TYPES.values())
     period_ns = int(1e9 / RATE_HZ)
     ticks = int(PACED_S * RATE_HZ)
     late = 0
-    with Recorder(directory / 'paced', topics=TOPICS) as recorder:
+    with Recorder(directory / f'paced_{"raw" if raw else "objects"}', topics=TOPICS
+                  ) as recorder:
         next_ns = time.monotonic_ns()
         for tick in range(ticks):
             t_ns = time.time_ns()
             templates['actuator/length'].data = 0.4 + 1e-6 * tick  # the node reuses messages
             for topic in mix(tick):
+                message = (serializer.serialize(templates[topic], TYPES[topic]) if raw
+                           else templates[topic])
                 start = time.perf_counter_ns()
-                recorder.write(topic, templates[topic], t_ns)
+                recorder.write(topic, message, t_ns)
                 costs[topic].append((time.perf_counter_ns() - start) / 1e3)
             next_ns += period_ns
             delay = next_ns - time.monotonic_ns()
@@ -265,22 +264,19 @@ def _p99(values: list[float]) -> float:
 
 def main() -> int:
     """Run the three measurements and print their tables."""
+    print(calibration_line(), flush=True)
     print(f'bench_recorder: Python {platform.python_version()}, {platform.machine()}, '
           f'{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}')
 
     print("\n1. CDR per message on the caller's thread, us (median of "
           f'{ROUNDS} interleaved rounds)')
-    header = (f'{"type":44s} {"bytes":>5s} {"rclpy":>7s} {"rclpy+trim":>10s} '
-              f'{"recorder":>8s} {"mcap_ros2":>9s}  {"recorder/rclpy+trim":>19s}')
-    print(header)
+    print(f'{"type":44s} {"bytes":>5s} {"rclpy":>7s} {"recorder":>8s}  {"recorder/rclpy":>14s}')
     for type_name, m, exact, rclpy_len in measure_serialization():
         size = f'{exact}' if exact == rclpy_len else f'{exact}*'
-        mcap_ros2 = f'{m["mcap_ros2"]:9.1f}' if 'mcap_ros2' in m else f'{"fails":>9s}'
-        print(f'{type_name:44s} {size:>5s} {m["rclpy"]:7.1f} {m["rclpy+trim"]:10.1f} '
-              f'{m["recorder"]:8.1f} {mcap_ros2}  '
-              f'{m["recorder"] / m["rclpy+trim"]:18.2f}x')
+        print(f'{type_name:44s} {size:>5s} {m["rclpy"]:7.1f} {m["recorder"]:8.1f}  '
+              f'{m["recorder"] / m["rclpy"]:13.2f}x')
     print('  * rclpy alone wrote more bytes than the CDR holds (its length is the estimate)')
-    print('  mcap_ros2 "fails": its encoder cannot take rclpy\'s byte fields (bytes, not int)')
+    print('  raw CDR given to write() is recorded as it is: no serialization on that path')
 
     with tempfile.TemporaryDirectory(prefix='bench_recorder_') as tmp:
         runs = measure_throughput(Path(tmp))
@@ -298,22 +294,25 @@ def main() -> int:
               f'(zstd {ratio:.1f}:1)')
         print(f'   {caller:10.0f} messages/s accepted by write() alone (serialize + enqueue)')
 
-        costs, recorder, late = measure_paced(Path(tmp))
-        stats = recorder.stats
-        print(f"\n3. write() on the caller's thread at {RATE_HZ:.0f} Hz for {PACED_S:.0f} s, "
-              f'writer thread running (us)')
-        print(f'   {"topic":20s} {"calls":>6s} {"median":>8s} {"p99":>8s} {"max":>8s}')
-        for topic, values in costs.items():
-            print(f'   {topic:20s} {len(values):6d} {statistics.median(values):8.1f} '
-                  f'{_p99(values):8.1f} {max(values):8.1f}')
-        per_tick = [a + b + c for a, b, c in zip(costs['joint_states'],
-                                                 costs['mechanism/joints'],
-                                                 costs['actuator/length'], strict=True)]
-        print(f'   {"per 1 kHz tick":20s} {len(per_tick):6d} {statistics.median(per_tick):8.1f} '
-              f'{_p99(per_tick):8.1f} {max(per_tick):8.1f}   '
-              f'({statistics.median(per_tick) / 10:.1f} % of the 1 ms period)')
-        print(f'   dropped {stats.dropped}, error {recorder.error}, ticks late '
-              f'{100 * late:.1f} %')
+        for raw in (False, True):
+            costs, recorder, late = measure_paced(Path(tmp), raw)
+            stats = recorder.stats
+            what = 'CDR bytes' if raw else 'message objects'
+            print(f"\n3{'b' if raw else 'a'}. write() of {what} on the caller's thread at "
+                  f'{RATE_HZ:.0f} Hz for {PACED_S:.0f} s, writer thread running (us)')
+            print(f'   {"topic":20s} {"calls":>6s} {"median":>8s} {"p99":>8s} {"max":>8s}')
+            for topic, values in costs.items():
+                print(f'   {topic:20s} {len(values):6d} {statistics.median(values):8.1f} '
+                      f'{_p99(values):8.1f} {max(values):8.1f}')
+            per_tick = [a + b + c for a, b, c in zip(costs['joint_states'],
+                                                     costs['mechanism/joints'],
+                                                     costs['actuator/length'], strict=True)]
+            print(f'   {"per 1 kHz tick":20s} {len(per_tick):6d} '
+                  f'{statistics.median(per_tick):8.1f} {_p99(per_tick):8.1f} '
+                  f'{max(per_tick):8.1f}   ({statistics.median(per_tick) / 10:.1f} % of the '
+                  '1 ms period)')
+            print(f'   dropped {stats.dropped}, error {recorder.error}, ticks late '
+                  f'{100 * late:.1f} %')
     return 0
 
 

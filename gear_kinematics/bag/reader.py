@@ -178,8 +178,9 @@ def _gather(buf: npt.NDArray[np.uint8], offsets: npt.NDArray[np.intp], at: int,
 class RecordSink:
     """What a walk feeds, record kind by record kind; every method does nothing by default.
 
-    Schemas and channels always arrive before the messages that use them. Metadata and
-    attachments come only from a streaming walk (they are never inside chunks).
+    Schemas and channels always arrive before the messages that use them, and may arrive
+    more than once (from the summary and again from the chunks). Metadata and attachments
+    come only from a streaming walk (they are never inside chunks).
     """
 
     def header(self, header: Header) -> None:

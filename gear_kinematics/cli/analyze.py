@@ -9,12 +9,14 @@ import json
 from pathlib import Path
 from typing import Any
 
+from gear_kinematics.bag.metadata import NS_PER_S
 from gear_kinematics.bag.reader import FileRead, READ_STREAMING
 from gear_kinematics.model.config import load_geometry
 from gear_kinematics.model.topology import JOINT_NAMES
-from gear_kinematics.offline.analyze import Analysis, analyze, DEG_PER_RAD, MM_PER_M, read_mode
+from gear_kinematics.offline.analyze import Analysis, analyze, read_mode
 from gear_kinematics.offline.recording import (
-    NS_PER_S,
+    DEG_PER_RAD,
+    MM_PER_M,
     TOPIC_JOINT_STATES,
     TOPIC_JOINTS,
     TOPIC_LENGTH,

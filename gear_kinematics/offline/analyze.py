@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from gear_kinematics.bag.metadata import NS_PER_S
 from gear_kinematics.bag.reader import FileRead, READ_INDEXED, READ_STREAMING
 from gear_kinematics.errors import AnalysisError, AssemblyError
 from gear_kinematics.model.geometry import Geometry
@@ -24,8 +25,9 @@ from gear_kinematics.model.kinematics import assembles, d2_mm, Solution, solve
 from gear_kinematics.model.topology import JOINT_NAMES, MOBILE_JOINTS
 from gear_kinematics.offline.recording import (
     DecodeStats,
+    DEG_PER_RAD,
     DiagnosticSample,
-    NS_PER_S,
+    MM_PER_M,
     read_recording,
     Recording,
     TOPIC_JOINT_STATES,
@@ -33,13 +35,10 @@ from gear_kinematics.offline.recording import (
     TOPIC_LENGTH,
 )
 from gear_kinematics.ros import diagnostics as health
-from gear_kinematics.wire.si import joint_states_si, M_PER_MM, RAD_PER_DEG
+from gear_kinematics.wire.si import joint_states_si, M_PER_MM
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
-
-MM_PER_M = 1.0 / M_PER_MM
-DEG_PER_RAD = 1.0 / RAD_PER_DEG
 
 
 @dataclass(frozen=True)

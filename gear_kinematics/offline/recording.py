@@ -29,6 +29,7 @@ from typing import Any, cast
 import numpy as np
 import numpy.typing as npt
 
+from gear_kinematics.bag.metadata import NS_PER_S
 from gear_kinematics.bag.reader import bag_files, FileRead, MessageBatch, read_file, RecordSink
 from gear_kinematics.errors import (
     AnalysisError,
@@ -39,6 +40,7 @@ from gear_kinematics.errors import (
 from gear_kinematics.model.topology import JOINT_NAMES, MOBILE_JOINTS
 from gear_kinematics.wire import msgdefs, topics
 from gear_kinematics.wire.cdr import BulkTemplate, cdr_layout, CdrLayout
+from gear_kinematics.wire.si import M_PER_MM, RAD_PER_DEG
 
 IntArray = npt.NDArray[np.int64]
 
@@ -50,7 +52,9 @@ TOPIC_DIAGNOSTICS = topics.DIAGNOSTICS.lstrip('/')  # names are matched without 
 TYPES = {TOPIC_LENGTH: msgdefs.FLOAT64, TOPIC_JOINT_STATES: msgdefs.JOINT_STATE,
          TOPIC_JOINTS: msgdefs.MULTI_DOF_JOINT_TRAJECTORY,
          TOPIC_DIAGNOSTICS: msgdefs.DIAGNOSTIC_ARRAY}
-NS_PER_S = 1_000_000_000
+#: The recorded SI values in the library's units (mm, degrees).
+MM_PER_M = 1.0 / M_PER_MM
+DEG_PER_RAD = 1.0 / RAD_PER_DEG
 
 _ACTUATOR = JOINT_NAMES[0]
 # Bulk-decoded payloads compared with the generic decoder: the first and last of each batch.

@@ -20,18 +20,18 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
+from gear_kinematics.bag.metadata import NS_PER_S
 from gear_kinematics.errors import ReferenceDataError
 from gear_kinematics.model.geometry import Geometry
 from gear_kinematics.model.topology import MOBILE_JOINTS
 from gear_kinematics.offline.recording import (
-    NS_PER_S,
+    MM_PER_M,
     read_recording,
     TOPIC_JOINT_STATES,
     TOPIC_JOINTS,
     TOPIC_LENGTH,
     TopicSeries,
 )
-from gear_kinematics.wire.si import M_PER_MM
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -42,7 +42,6 @@ _SUFFIX = {'x': 'x_mm', 'y': 'y_mm', 'v': 'v_mm_s', 'a': 'a_mm_s2'}
 _COLUMN = {f'{p}_{_SUFFIX[q]}': (p, q) for p in MOBILE_JOINTS for q in QUANTITIES}
 #: Text cells read as a missing value (GIM writes the null first velocity as an empty cell).
 _MISSING_TEXT = frozenset({'', 'nan', 'null', 'none', 'na', 'n/a', '-'})
-MM_PER_M = 1.0 / M_PER_MM
 
 
 @dataclass(frozen=True)
