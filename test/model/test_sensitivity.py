@@ -1,0 +1,205 @@
+"""Exact sensitivities (issue 13) against central differences of the independent Newton solver.
+
+The reference is :mod:`test_independent_solver`: the linkage written as 18 polynomial
+constraints (Table 2's distances and fixed angles, none of the paper's equations), solved by
+Newton's method. Its positions at parameter +- eps are differenced centrally, Richardson
+extrapolated from eps and 2 eps (truncation O(eps^4)), and every derivative of
+:func:`gear_kinematics.model.sensitivity.sensitivity` must agree to a relative 1e-6 where
+the derivative is not tiny, on Table 2, on Table 2 with H on the other branch and on four
+perturbed geometries, at the critical stations and mid-stroke.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from test_independent_solver import _unpack, branch, CASES, newton, TABLE2
+
+import gear_kinematics as gk
+from gear_kinematics.model.dyad import analyse_dyad, d2_extremes
+from gear_kinematics.model.sensitivity import (
+    critical_stations,
+    parameter_values,
+    PARAMETERS,
+    QUANTITIES,
+    sensitivities,
+    sensitivity,
+)
+
+EPS = {'mm': 2e-3, 'deg': 2e-4}   # Richardson from eps and 2 eps; rounding ~1e-13 mm / eps
+REL = 1e-6                        # the issue's agreement
+TINY = 1e-4                       # below this fraction of a quantity's largest derivative
+
+
+def _perturbed(geometry: gk.Geometry, name: str, delta: float) -> gk.Geometry:
+    """``geometry`` with parameter ``name`` moved by ``delta`` (mm or degrees)."""
+    if name[1:3] in ('_x', '_y'):
+        field, axis = f'{name[0]}_mm', 0 if name[2] == 'x' else 1
+        point = list(getattr(geometry, field))
+        point[axis] += delta
+        return dataclasses.replace(geometry, **{field: tuple(point)})
+    return dataclasses.replace(geometry, **{name: getattr(geometry, name) + delta})
+
+
+def _angle_at(vertex: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    u, v = a - vertex, b - vertex
+    return np.degrees(np.arctan2(np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]),
+                                 u[:, 0] * v[:, 0] + u[:, 1] * v[:, 1]))
+
+
+def newton_quantities(geometry: gk.Geometry, s_mm: np.ndarray, guess: np.ndarray
+                      ) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """The issue's quantities from the Newton positions alone (Figure 2's definitions)."""
+    x = newton(geometry, s_mm, guess)
+    p = _unpack(x)
+    A, C, G = (np.asarray(v, dtype=float)[None, :] for v in
+               (geometry.A_mm, geometry.C_mm, geometry.G_mm))
+    d2 = np.hypot(*(p['I'] - G).T)
+    g, h = geometry.GH_mm, geometry.HI_mm
+    return {
+        'd2_mm': d2, 'mu_H_deg': _angle_at(p['H'], G, p['I']),
+        'mu_B_deg': _angle_at(p['B'], A, C),
+        'stretch_margin_mm': g + h - d2, 'fold_margin_mm': d2 - abs(g - h),
+        'H_x_mm': p['H'][:, 0], 'H_y_mm': p['H'][:, 1],
+        'F_x_mm': p['F'][:, 0], 'F_y_mm': p['F'][:, 1],
+    }, x
+
+
+def _stations(case: str) -> np.ndarray:
+    geometry, _ = CASES[case]
+    s = [st.s_mm for st in critical_stations(geometry)[:2]]     # wheel-down, min of d2
+    return np.array([*s, 0.5 * (geometry.s0_mm + geometry.s_end_mm)])
+
+
+def _start(case: str, s: np.ndarray) -> np.ndarray:
+    s_path, x_path = branch(case)
+    return np.array([np.interp(s, s_path, row) for row in x_path])
+
+
+def newton_derivatives(case: str) -> tuple[dict[str, np.ndarray],
+                                           dict[str, dict[str, np.ndarray]]]:
+    """Values and Richardson central differences of every quantity at the case's stations."""
+    geometry, _ = CASES[case]
+    s = _stations(case)
+    values, x0 = newton_quantities(geometry, s, _start(case, s))
+    d: dict[str, dict[str, np.ndarray]] = {q: {} for q in QUANTITIES}
+    for name in PARAMETERS:
+        eps = EPS['deg'] if name.endswith('_deg') else EPS['mm']
+        diffs = []
+        for h in (eps, 2.0 * eps):
+            sides = []
+            for sign in (1.0, -1.0):
+                if name == 's0_mm':      # the station moves with s0 (module docstring)
+                    sides.append(newton_quantities(geometry, s + sign * h, x0)[0])
+                else:
+                    sides.append(newton_quantities(_perturbed(geometry, name, sign * h), s,
+                                                   x0)[0])
+            diffs.append({q: (sides[0][q] - sides[1][q]) / (2.0 * h) for q in QUANTITIES})
+        for q in QUANTITIES:
+            d[q][name] = (4.0 * diffs[0][q] - diffs[1][q]) / 3.0
+    return values, d
+
+
+@pytest.mark.parametrize('case', list(CASES))
+def test_derivatives_match_newton_central_differences(case: str) -> None:
+    """Issue 13: every dQ/dP equals the Newton solver's central difference to 1e-6 relative.
+
+    Stations: wheel-down (t = 0), the exact minimum of d2 (Section 3.4) and mid-stroke.
+    """
+    geometry, _ = CASES[case]
+    values, numeric = newton_derivatives(case)
+    found = sensitivities(geometry, _stations(case))
+    checked = 0
+    for q in QUANTITIES:
+        for k, sens in enumerate(found):
+            assert sens.value[q] == pytest.approx(values[q][k], rel=1e-11, abs=1e-9), (q, k)
+            scale = max(abs(float(numeric[q][p][k])) for p in PARAMETERS)
+            for p in PARAMETERS:
+                want = float(numeric[q][p][k])
+                got = sens.d[q][p]
+                if abs(want) > TINY * scale:
+                    assert got == pytest.approx(want, rel=REL), (case, k, q, p)
+                    checked += 1
+                else:                    # tiny: agreement to 1e-6 of the quantity's scale
+                    assert abs(got - want) <= REL * scale, (case, k, q, p)
+    assert checked > 250     # of the 9 x 18 x 3, the rest are zero by structure or tiny
+
+
+def test_wheel_down_stretch_margin_is_section_3_4() -> None:
+    """Section 3.4: the wheel-down stretch margin is 3.70 mm, and g, h enter it with slope 1.
+
+    The value is the dyad analysis's (max d2 is at wheel-down for Table 2); the paper prints
+    3.70 mm.
+    """
+    sens = sensitivity(TABLE2, TABLE2.s0_mm)
+    report = analyse_dyad(TABLE2)
+    assert report.t_d2_max_s == 0.0
+    assert sens.value['stretch_margin_mm'] == pytest.approx(report.stretch_margin_mm,
+                                                            abs=1e-12)
+    assert round(sens.value['stretch_margin_mm'], 2) == 3.70          # Section 3.4
+    assert sens.d['stretch_margin_mm']['GH_mm'] == 1.0              # g + h - d2
+    assert sens.d['stretch_margin_mm']['HI_mm'] == 1.0
+    assert sens.d['fold_margin_mm']['GH_mm'] == -1.0                # d2 - (g - h), g > h
+    assert sens.d['fold_margin_mm']['HI_mm'] == 1.0
+
+
+def test_structure_of_the_linkage_shows_in_the_zeros() -> None:
+    """Section 2.1: d2 depends on the driving loop and block only (Eq. 22), mu_B on ABC only.
+
+    So the dyad's lengths never move d2, B's angle never feels G, the dyad or the block's
+    far links, and F (on the block) never feels G or the dyad: those derivatives are 0.
+    """
+    for st in critical_stations(TABLE2):
+        sens = sensitivity(TABLE2, st.s_mm)
+        for p in ('GH_mm', 'HI_mm', 'CD_mm', 'JE_mm', 'EF_mm', 'KL_mm', 'psi_deg'):
+            assert sens.d['d2_mm'][p] == 0.0, p
+        for p in ('G_x_mm', 'G_y_mm', 'GH_mm', 'HI_mm', 'CI_mm', 'theta_deg', 'phi_deg'):
+            assert sens.d['mu_B_deg'][p] == 0.0, p
+        for p in ('G_x_mm', 'G_y_mm', 'GH_mm', 'HI_mm', 'CI_mm'):
+            assert sens.d['F_x_mm'][p] == sens.d['F_y_mm'][p] == 0.0, p
+
+
+def test_s0_derivative_vanishes_at_the_interior_minimum_of_d2() -> None:
+    """Section 3.4: d2 is stationary at its interior minimum, so dd2/ds0 = dd2/ds = 0 there.
+
+    Away from it, dQ/ds0 is dQ/ds at the station: checked against the closed form's own
+    rate, d2_rate / s_dot.
+    """
+    ext = d2_extremes(TABLE2)
+    at_min = sensitivity(TABLE2, float(TABLE2.s_at(ext.t_min_s)))
+    wheel_down = sensitivity(TABLE2, TABLE2.s0_mm)
+    assert abs(at_min.d['d2_mm']['s0_mm']) < 1e-9 * abs(wheel_down.d['d2_mm']['s0_mm'])
+    rate = gk.solve(TABLE2, np.array([TABLE2.s0_mm]), 1.0)
+    assert wheel_down.d['d2_mm']['s0_mm'] == pytest.approx(float(rate.d2_rate_mm_s[0]),
+                                                           rel=1e-12)
+
+
+def test_values_are_the_closed_form() -> None:
+    """The complex-step pass's real part is gk.solve's state (Table 2, 50 stations)."""
+    s = TABLE2.s_at(np.linspace(0.0, TABLE2.stroke_time_s, 50))
+    found = sensitivities(TABLE2, s)
+    r = gk.solve(TABLE2, s)
+    for k, sens in enumerate(found):
+        assert sens.value['H_x_mm'] == pytest.approx(r.position['H'][k, 0], abs=1e-10)
+        assert sens.value['F_y_mm'] == pytest.approx(r.position['F'][k, 1], abs=1e-10)
+        assert sens.value['mu_H_deg'] == pytest.approx(r.mu_H_deg[k], abs=1e-10)
+        assert sens.value['mu_B_deg'] == pytest.approx(r.mu_B_deg[k], abs=1e-10)
+
+
+def test_parameters_name_every_number_of_the_geometry() -> None:
+    """The issue's 18 parameter names, read back from Table 2."""
+    values = parameter_values(TABLE2)
+    assert tuple(values) == PARAMETERS
+    assert values['A_x_mm'] == 616.5 and values['G_y_mm'] == -41.5      # Table 2
+    assert values['psi_deg'] == 99.949 and values['s0_mm'] == 443.593   # Table 2
+
+
+def test_a_station_where_the_linkage_cannot_assemble_raises() -> None:
+    """No derivative of a state that does not exist: AssemblyError names the loop."""
+    with pytest.raises(gk.AssemblyError, match='triangle ABC'):
+        sensitivity(TABLE2, 300.0)
+    # 2 mm below s0, d2 grows by about 4.1 mm/mm past the 3.70 mm margin (Section 3.4).
+    with pytest.raises(gk.AssemblyError, match='guiding dyad'):
+        sensitivity(TABLE2, TABLE2.s0_mm - 2.0)
