@@ -3,7 +3,9 @@
 The whole sample plan (law times, noisy lengths, dropouts) is drawn before the run from the
 seed, so a run's input does not depend on how fast the machine is. A thread publishes the
 plan paced by the monotonic clock, as ``bench/bench_node.py`` does: the rig's monitor never
-delays a sample, and a thread that wakes late publishes the late samples at once.
+delays a sample, and a thread that wakes late publishes the late samples at once. Each sample
+is stamped on the system clock just before it is published, the clock of the middleware's
+stamps the monitor compares it with.
 """
 
 from __future__ import annotations
@@ -87,10 +89,11 @@ class MockActuator:
     """
 
     def __init__(self, publisher: Any, samples: Sequence[PlannedSample]) -> None:
-        from std_msgs.msg import Float64  # type: ignore[import-untyped]
+        from std_msgs.msg import Float64
         self._publisher = publisher
         self._messages = [Float64(data=sample.s_m) for sample in samples]
         self._times_s = [sample.t_law_s for sample in samples]
+        self.sent_ns: list[int] = []     # system clock just before each publish, ns
         self.lag_s: list[float] = []     # how late each sample went out against the plan, s
         self._thread = threading.Thread(target=self._run, name='mock_actuator', daemon=True)
 
@@ -110,4 +113,6 @@ class MockActuator:
             if wait_s > 0.0:
                 time.sleep(wait_s)
             self.lag_s.append(max(0.0, time.monotonic() - start - t_s))
+            # The system clock, as the middleware's stamps the monitor compares it with.
+            self.sent_ns.append(time.time_ns())
             self._publisher.publish(msg)

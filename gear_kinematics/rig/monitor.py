@@ -7,8 +7,6 @@ ns on the machine's system clock. A latency taken from those two is the node's a
 transport's, whatever the monitor's executor was busy with when the callback ran; the
 callback itself only appends, so the monitor takes little CPU from the node it measures.
 The messages are deserialised once the run is over.
-
-The monitor also hears its own actuator/length samples, for their ``source_timestamp``.
 """
 
 from __future__ import annotations
@@ -46,12 +44,12 @@ class Monitor:
     """
 
     def __init__(self, node: Any) -> None:
-        from diagnostic_msgs.msg import DiagnosticArray  # type: ignore[import-untyped]
+        from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-        from sensor_msgs.msg import JointState  # type: ignore[import-untyped]
-        from std_msgs.msg import Float64, String  # type: ignore[import-untyped]
-        from trajectory_msgs.msg import MultiDOFJointTrajectory  # type: ignore[import-untyped]
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import String
+        from trajectory_msgs.msg import MultiDOFJointTrajectory
 
         # rclpy's QoSProfile takes **kwargs untyped.
         reliable = QoSProfile(  # type: ignore[no-untyped-call]
@@ -62,10 +60,9 @@ class Monitor:
         diagnostics = QoSProfile(  # type: ignore[no-untyped-call]
             depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.types: dict[str, Any] = {
-            topics.INPUT: Float64, topics.JOINT_STATES: JointState,
-            topics.JOINTS: MultiDOFJointTrajectory, topics.GEAR_POSITION: String,
-            topics.DIAGNOSTICS: DiagnosticArray}
-        qos = {topics.INPUT: reliable, topics.JOINT_STATES: reliable, topics.JOINTS: reliable,
+            topics.JOINT_STATES: JointState, topics.JOINTS: MultiDOFJointTrajectory,
+            topics.GEAR_POSITION: String, topics.DIAGNOSTICS: DiagnosticArray}
+        qos = {topics.JOINT_STATES: reliable, topics.JOINTS: reliable,
                topics.GEAR_POSITION: latched, topics.DIAGNOSTICS: diagnostics}
         self.streams: dict[str, list[Received]] = {topic: [] for topic in self.types}
         self._subscriptions = [
@@ -100,7 +97,7 @@ class Monitor:
         self._executor.shutdown()
 
     def matched(self) -> bool:
-        """True once every subscription has matched a publisher (the node's, the rig's)."""
+        """True once every subscription has matched the node's publisher."""
         return all(int(sub.get_publisher_count()) > 0 for sub in self._subscriptions)
 
     def count(self, topic: str) -> int:

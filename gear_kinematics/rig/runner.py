@@ -6,11 +6,12 @@ dropouts) over a retract-then-extend cycle, and a monitor that checks what the n
 When the cycle is over it stops the node, analyses the recording, and passes only if every
 check held.
 
-The latency is the node's, not the rig's: it runs from the middleware's ``source_timestamp``
-of each actuator/length sample (set when the rig's writer wrote it) to the middleware's
-``received_timestamp`` of its joint_states answer (set when the rig's reader got it), so
-neither the monitor's executor nor its Python work enters it (see :mod:`.monitor`); the
-sensor is paced in its own thread (:mod:`.mock_actuator`).
+The latency is the node's, not the rig's: it runs from the moment the sensor thread
+publishes a sample (:mod:`.mock_actuator`, which nothing else in the rig delays) to the
+middleware's ``received_timestamp`` of its joint_states answer (set when the rig's reader
+got it, before the monitor's executor or any of its Python work touches it; see
+:mod:`.monitor`), both on the system clock. The monitor takes raw bytes and decodes them
+after the run, so the rig takes little CPU from the node it measures.
 """
 
 from __future__ import annotations
@@ -39,8 +40,8 @@ from gear_kinematics.wire import topics
 NODE_PREFIX = 'gear_kinematics: '
 FAULT = health.FAULT
 DEFAULT_MAX_LATENCY_MS = 20.0
-LATENCY_METHOD = ('actuator/length source_timestamp to joint_states received_timestamp, '
-                  'both set by the middleware (system clock)')
+LATENCY_METHOD = ('from the publish of each actuator/length sample (its own thread) to the '
+                  "middleware's received_timestamp of its joint_states answer, system clock")
 START_TIMEOUT_S = 60.0       # node start-up and discovery, generous for a slow machine
 ANSWER_PATIENCE_S = 10.0     # after the last sample: give up when no answer came for this long
 STOP_TIMEOUT_S = 60.0        # SIGINT to exit, the recording finished
@@ -105,7 +106,7 @@ class _Run:
     """What one run left behind for the judge."""
 
     plan: SamplePlan
-    echoes: list[Decoded]          # the rig's own actuator/length samples, as sent
+    sent_ns: list[int]             # system clock at the publish of each sample, ns
     answers: list[Decoded]         # joint_states
     cartesian: list[Decoded]       # mechanism/joints
     positions: list[Decoded]       # gear/position
@@ -171,11 +172,13 @@ def _run(options: RigOptions, plan: SamplePlan, record_dir: Path) -> _Run:
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rclpy.utilities import try_shutdown
-    from std_msgs.msg import Float64  # type: ignore[import-untyped]
+    from std_msgs.msg import Float64
 
     context = Context()
     rclpy.init(context=context)
-    rig = Node('gear_rig', context=context)
+    # No parameter services nor rosout: fewer entities in the monitor's wait set.
+    rig = Node('gear_rig', context=context, start_parameter_services=False,
+               enable_rosout=False)
     reliable = QoSProfile(  # type: ignore[no-untyped-call]
         depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     publisher = rig.create_publisher(Float64, topics.INPUT, reliable)
@@ -205,7 +208,7 @@ def _run(options: RigOptions, plan: SamplePlan, record_dir: Path) -> _Run:
         rig.destroy_node()  # type: ignore[no-untyped-call]
         try_shutdown(context=context)
     log.seek(0)
-    return _Run(plan, monitor.decoded(topics.INPUT), monitor.decoded(topics.JOINT_STATES),
+    return _Run(plan, list(actuator.sent_ns), monitor.decoded(topics.JOINT_STATES),
                 monitor.decoded(topics.JOINTS), monitor.decoded(topics.GEAR_POSITION),
                 monitor.decoded(topics.DIAGNOSTICS), list(actuator.lag_s), node_code,
                 log.read().decode(errors='replace'))
@@ -221,7 +224,7 @@ def _wait_until_connected(monitor: Monitor, publisher: Any, node: subprocess.Pop
     deadline = time.monotonic() + START_TIMEOUT_S
     matched_at = None
     while True:
-        if matched_at is None and monitor.matched() and publisher.get_subscription_count() >= 2:
+        if matched_at is None and monitor.matched() and publisher.get_subscription_count() > 0:
             matched_at = monitor.count(topics.DIAGNOSTICS)
         if matched_at is not None and monitor.count(topics.DIAGNOSTICS) > matched_at:
             return
@@ -304,7 +307,7 @@ def _judge(report: RigReport, geometry: Geometry, law: StrokeLaw, options: RigOp
     checks.append(Check('dyad_warn_near_wheel_down', warn_seen,
                         'guiding dyad WARN seen' if warn_seen else 'no guiding dyad WARN'))
     # The gaps the node saw: between consecutive samples as written (dropouts, or a stall).
-    sent_ns = [d.received.source_ns for d in run.echoes]
+    sent_ns = run.sent_ns
     timeout_ns = options.input_timeout_s * _NS_PER_S
     gaps = [(a, b) for a, b in zip(sent_ns, sent_ns[1:], strict=False)
             if b - a > timeout_ns + 0.1 * _NS_PER_S]
@@ -326,12 +329,11 @@ def _judge(report: RigReport, geometry: Geometry, law: StrokeLaw, options: RigOp
 def _judge_latency(report: RigReport, options: RigOptions, run: _Run) -> None:
     """Latency per sample from the middleware's stamps; its p99 against the bound."""
     bound = options.max_latency_ms
-    pairs = [(echo, answer) for sample, echo, answer
-             in zip(run.plan.samples, run.echoes, run.answers, strict=False)
-             if echo.msg.data == sample.s_m and abs(answer.msg.position[0] - sample.s_m) <= 1e-12]
-    latency_ms = [(a.received.received_ns - e.received.source_ns) / _NS_PER_MS
-                  for e, a in pairs]
-    node_ms = [(a.received.source_ns - e.received.source_ns) / _NS_PER_MS for e, a in pairs]
+    pairs = [(sent, answer) for sample, sent, answer
+             in zip(run.plan.samples, run.sent_ns, run.answers, strict=False)
+             if abs(answer.msg.position[0] - sample.s_m) <= 1e-12]
+    latency_ms = [(a.received.received_ns - sent) / _NS_PER_MS for sent, a in pairs]
+    node_ms = [(a.received.source_ns - sent) / _NS_PER_MS for sent, a in pairs]
     dispatch_ms = [(d.received.dispatched_ns - d.received.received_ns) / _NS_PER_MS
                    for d in run.answers]
     stats: dict[str, Any] = {'latency_method': LATENCY_METHOD, 'latency_bound_p99_ms': bound,
