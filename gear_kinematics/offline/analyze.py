@@ -21,12 +21,13 @@ from gear_kinematics.bag.metadata import NS_PER_S
 from gear_kinematics.bag.reader import FileRead, READ_INDEXED, READ_STREAMING
 from gear_kinematics.errors import AnalysisError, AssemblyError
 from gear_kinematics.model.geometry import Geometry
-from gear_kinematics.model.kinematics import assembles, d2_mm, Solution, solve
+from gear_kinematics.model.kinematics import assembles, d2_mm, FloatArray, Solution, solve
 from gear_kinematics.model.topology import JOINT_NAMES, MOBILE_JOINTS
 from gear_kinematics.offline.recording import (
     DecodeStats,
     DEG_PER_RAD,
     DiagnosticSample,
+    IntArray,
     MM_PER_M,
     read_recording,
     Recording,
@@ -36,9 +37,6 @@ from gear_kinematics.offline.recording import (
 )
 from gear_kinematics.ros import diagnostics as health
 from gear_kinematics.wire.si import joint_states_si, M_PER_MM
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
 
 
 @dataclass(frozen=True)

@@ -29,12 +29,14 @@ import numpy.typing as npt
 
 from gear_kinematics.errors import ReferenceDataError
 from gear_kinematics.model.geometry import Geometry
-from gear_kinematics.model.kinematics import Solution, solve
+from gear_kinematics.model.kinematics import FloatArray, Solution, solve
 from gear_kinematics.model.topology import MOBILE_JOINTS
-from gear_kinematics.offline.reference import QUANTITIES, ReferenceSeries, ReferenceTable
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
+from gear_kinematics.offline.reference import (
+    BoolArray,
+    QUANTITIES,
+    ReferenceSeries,
+    ReferenceTable,
+)
 
 #: The unit and label of each compared quantity (:data:`QUANTITIES`, Table 3's order).
 UNITS = {'x': 'mm', 'y': 'mm', 'v': 'mm/s', 'a': 'mm/s2'}

@@ -23,6 +23,7 @@ import numpy.typing as npt
 from gear_kinematics.bag.metadata import NS_PER_S
 from gear_kinematics.errors import ReferenceDataError
 from gear_kinematics.model.geometry import Geometry
+from gear_kinematics.model.kinematics import FloatArray
 from gear_kinematics.model.topology import MOBILE_JOINTS
 from gear_kinematics.offline.recording import (
     MM_PER_M,
@@ -33,7 +34,6 @@ from gear_kinematics.offline.recording import (
     TopicSeries,
 )
 
-FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 
 #: The compared quantities, in the order of Table 3, with their column suffix.

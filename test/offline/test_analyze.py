@@ -20,7 +20,7 @@ from typing import Any, NamedTuple
 from mcap.writer import CompressionType, Writer
 import numpy as np
 import pytest
-from rosbags.typesys import get_typestore, Stores
+from rosbags_messages import header, joint_state_msg, joints_msg, stamp, STORE, T, vector
 
 import gear_kinematics as gk
 from gear_kinematics.cli.main import main
@@ -32,8 +32,6 @@ from gear_kinematics.ros import diagnostics as health
 from gear_kinematics.wire.si import JOINT_NAMES, joint_states_si, M_PER_MM, state_si
 
 GEOMETRY = gk.load_geometry()
-STORE = get_typestore(Stores.ROS2_JAZZY)
-T = STORE.types
 RATE_HZ = 100.0
 T0_NS = 1_700_000_000_000_000_000           # log time of the first sample
 FLOAT64 = 'std_msgs/msg/Float64'
@@ -69,40 +67,8 @@ def stroke(seconds: float = 10.0, hold_s: float = 1.0) -> list[Sample]:
     return out
 
 
-def stamp(log_ns: int) -> Any:
-    return T['builtin_interfaces/msg/Time'](sec=log_ns // 10**9, nanosec=log_ns % 10**9)
-
-
-def header(log_ns: int, frame_id: str = 'gear_base') -> Any:
-    return T['std_msgs/msg/Header'](stamp=stamp(log_ns), frame_id=frame_id)
-
-
 def length_msg(s_m: float) -> Any:
     return T[FLOAT64](data=s_m)
-
-
-def joint_state_msg(log_ns: int, positions: list[float], velocities: list[float],
-                    names: tuple[str, ...] = JOINT_NAMES, frame_id: str = 'gear_base') -> Any:
-    return T[JOINT_STATE](header=header(log_ns, frame_id), name=list(names),
-                          position=np.array(positions, dtype=float),
-                          velocity=np.array(velocities, dtype=float),
-                          effort=np.array([], dtype=float))
-
-
-def vector(x: float = 0.0, y: float = 0.0) -> Any:
-    return T['geometry_msgs/msg/Vector3'](x=x, y=y, z=0.0)
-
-
-def joints_msg(log_ns: int, positions_m: list[list[float]]) -> Any:
-    transforms = [T['geometry_msgs/msg/Transform'](
-        translation=vector(*p), rotation=T['geometry_msgs/msg/Quaternion'](
-            x=0.0, y=0.0, z=0.0, w=1.0)) for p in positions_m]
-    twists = [T['geometry_msgs/msg/Twist'](linear=vector(), angular=vector())
-              for _ in positions_m]
-    point = T['trajectory_msgs/msg/MultiDOFJointTrajectoryPoint'](
-        transforms=transforms, velocities=twists, accelerations=list(twists),
-        time_from_start=T['builtin_interfaces/msg/Duration'](sec=0, nanosec=0))
-    return T[JOINTS](header=header(log_ns), joint_names=list(gk.MOBILE_JOINTS), points=[point])
 
 
 def markers_msg(log_ns: int) -> Any:

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from rosbags.typesys import get_typestore, Stores
+from rosbags_messages import cdr, joint_state_msg, joints_msg, STORE, T
 
 import gear_kinematics as gk
 from gear_kinematics.errors import IrregularPayloadError
@@ -21,39 +21,15 @@ from gear_kinematics.wire.msgdefs import FLOAT64, JOINT_STATE, MULTI_DOF_JOINT_T
 from gear_kinematics.wire.si import JOINT_NAMES, state_si
 
 GEOMETRY = gk.load_geometry()
-STORE = get_typestore(Stores.ROS2_JAZZY)
-T = STORE.types
-
-
-def header(ns: int, frame_id: str = 'gear_base') -> Any:
-    return T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](
-        sec=ns // 10**9, nanosec=ns % 10**9), frame_id=frame_id)
 
 
 def joint_state(ns: int, positions: list[float], velocities: list[float],
                 frame_id: str = 'gear_base') -> bytes:
-    msg = T[JOINT_STATE](header=header(ns, frame_id), name=list(JOINT_NAMES),
-                         position=np.array(positions), velocity=np.array(velocities),
-                         effort=np.array([], dtype=float))
-    return bytes(STORE.serialize_cdr(msg, JOINT_STATE))
-
-
-def vector(x: float = 0.0, y: float = 0.0) -> Any:
-    return T['geometry_msgs/msg/Vector3'](x=x, y=y, z=0.0)
+    return cdr(joint_state_msg(ns, positions, velocities, frame_id=frame_id), JOINT_STATE)
 
 
 def trajectory(ns: int, positions_m: list[list[float]]) -> bytes:
-    transforms = [T['geometry_msgs/msg/Transform'](
-        translation=vector(*p), rotation=T['geometry_msgs/msg/Quaternion'](
-            x=0.0, y=0.0, z=0.0, w=1.0)) for p in positions_m]
-    twists = [T['geometry_msgs/msg/Twist'](linear=vector(), angular=vector())
-              for _ in positions_m]
-    point = T['trajectory_msgs/msg/MultiDOFJointTrajectoryPoint'](
-        transforms=transforms, velocities=twists, accelerations=list(twists),
-        time_from_start=T['builtin_interfaces/msg/Duration'](sec=0, nanosec=0))
-    msg = T[MULTI_DOF_JOINT_TRAJECTORY](header=header(ns), joint_names=list(gk.MOBILE_JOINTS),
-                                        points=[point])
-    return bytes(STORE.serialize_cdr(msg, MULTI_DOF_JOINT_TRAJECTORY))
+    return cdr(joints_msg(ns, positions_m), MULTI_DOF_JOINT_TRAJECTORY)
 
 
 def station(s_mm: float) -> Any:
