@@ -105,7 +105,9 @@ class _OneLineParser(argparse.ArgumentParser):
     """An ArgumentParser whose usage errors are one line (`--help` still shows the usage)."""
 
     def error(self, message: str) -> NoReturn:
-        self.exit(EXIT_USAGE, f'{self.prog}: error: {message}\n')
+        # 'gear-kinematics: error: tolerance: ...', as every other error a user can cause.
+        command = self.prog[len(PROG):].strip()
+        self.exit(EXIT_USAGE, f'{PROG}: error: {command + ": " if command else ""}{message}\n')
 
 
 def build_parser() -> argparse.ArgumentParser:

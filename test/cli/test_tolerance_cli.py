@@ -1,0 +1,199 @@
+"""`gear-kinematics sensitivity`, `tolerance` and `dyad --tolerance` at their edges (issue 13).
+
+The installed console script is run as a user runs it; its JSON is read back and compared
+with the library, and every bad input gives one line ``gear-kinematics: error: ...`` and
+exit 2.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+import subprocess
+import sys
+from typing import Any
+
+import pytest
+import yaml
+
+import gear_kinematics as gk
+from gear_kinematics.model.config import default_config_path
+from gear_kinematics.model.dyad import analyse_dyad
+from gear_kinematics.model.sensitivity import PARAMETERS, QUANTITIES, sensitivity
+from gear_kinematics.model.tolerance import JSON_KEYS
+
+CLI = Path(sys.executable).with_name('gear-kinematics')
+PREFIX = 'gear-kinematics: error: '
+TABLE2 = gk.load_geometry()
+TOLERANCES_FILE = default_config_path('landing_gear_tolerances.yaml')
+TOLERANCES_MAPPING: dict[str, Any] = yaml.safe_load(TOLERANCES_FILE.read_text())
+
+# The keys of `tolerance --json`, as the issue lists them.
+ISSUE_KEYS = ['samples', 'seed', 'assembly_failure_fraction', 'dead_centre_fraction',
+              'criterion_violation_fraction', 'violation_time_s', 'stretch_margin_mm',
+              'fold_margin_mm', 'mu_H_max_deg', 'mu_H_min_deg', 'H_x_mm_at_up',
+              'F_y_mm_at_up', 'worst_case', 'contributions']
+SUMMARY_KEYS = ['nominal', 'mean', 'std', 'p0_1', 'p99_9', 'min', 'max']
+
+
+def run(*args: str) -> subprocess.CompletedProcess[str]:
+    """Run the installed console script."""
+    return subprocess.run([str(CLI), *args], capture_output=True, text=True, timeout=300,
+                          check=False)
+
+
+def one_line_error(result: subprocess.CompletedProcess[str]) -> str:
+    assert result.returncode == 2, result.stderr
+    assert result.stdout == ''
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(PREFIX), result.stderr
+    return lines[0]
+
+
+def test_sensitivity_json_at_one_length_is_the_library() -> None:
+    """`--s-mm S --json`: {"s_mm", "quantities": {Q: {"value", "d": {PARAM: ...}}}}."""
+    result = run('sensitivity', '--s-mm', '500', '--json')
+    assert result.returncode == 0, result.stderr
+    out = json.loads(result.stdout)
+    assert list(out) == ['s_mm', 'quantities'] and out['s_mm'] == 500.0
+    assert list(out['quantities']) == list(QUANTITIES)
+    lib = sensitivity(TABLE2, 500.0)
+    for q, body in out['quantities'].items():
+        assert list(body) == ['value', 'd'] and list(body['d']) == list(PARAMETERS)
+        assert body['value'] == lib.value[q]
+        assert body['d'] == lib.d[q]
+
+
+def test_sensitivity_without_a_length_reports_the_critical_stations() -> None:
+    """Wheel-down, the minimum of d2 and the extremes of mu_H, as the dyad analysis finds them.
+
+    Section 3.4: mu_H spans 54.2 to 163.9 deg, its extremes at the extremes of d2.
+    """
+    result = run('sensitivity', '--json')
+    assert result.returncode == 0, result.stderr
+    stations = json.loads(result.stdout)['stations']
+    assert [st['name'] for st in stations] == ['wheel_down', 'd2_min', 'mu_H_max', 'mu_H_min']
+    report = analyse_dyad(TABLE2)
+    by_name = {st['name']: st for st in stations}
+    assert by_name['wheel_down']['s_mm'] == TABLE2.s0_mm
+    assert by_name['mu_H_max']['quantities']['mu_H_deg']['value'] == pytest.approx(
+        report.mu_H_max_deg, abs=1e-9)
+    assert by_name['mu_H_min']['quantities']['mu_H_deg']['value'] == pytest.approx(
+        report.mu_H_min_deg, abs=1e-9)
+    assert by_name['d2_min']['quantities']['d2_mm']['value'] == pytest.approx(
+        report.d2_min_mm, abs=1e-9)
+    text = run('sensitivity')
+    assert text.returncode == 0 and 'station wheel_down' in text.stdout
+    assert 'd/d s0_mm' in text.stdout
+
+
+def test_tolerance_json_has_exactly_the_issue_keys_and_is_reproducible() -> None:
+    """Same seed, same JSON (byte for byte); another seed, other samples."""
+    args = ('tolerance', '--samples', '400', '--stations', '40', '--json')
+    a, b = run(*args, '--seed', '3'), run(*args, '--seed', '3')
+    c = run(*args, '--seed', '4')
+    assert a.returncode == b.returncode == c.returncode == 0, a.stderr
+    assert a.stdout == b.stdout != c.stdout
+    out = json.loads(a.stdout)
+    assert list(out) == ISSUE_KEYS == list(JSON_KEYS)
+    assert (out['samples'], out['seed']) == (400, 3)
+    assert list(out['violation_time_s']) == ['mean', 'p50', 'p99', 'max']
+    for key in ISSUE_KEYS[6:12]:
+        assert list(out[key]) == SUMMARY_KEYS, key
+        assert list(out['worst_case'][key]) == ['low', 'high']
+    assert list(out['contributions']) == list(PARAMETERS)
+    assert sum(out['contributions'].values()) == pytest.approx(1.0)
+    # Section 3.4, from the model: the nominal wheel-down margin (3.70 mm).
+    assert out['stretch_margin_mm']['nominal'] == pytest.approx(
+        analyse_dyad(TABLE2).stretch_margin_mm, abs=1e-12)
+
+
+def _write(tmp_path: Path, tolerances: dict[str, Any] | None) -> str:
+    data = copy.deepcopy(TOLERANCES_MAPPING)
+    if tolerances is None:
+        del data['tolerances']
+    else:
+        data['tolerances'] = tolerances
+    path = tmp_path / 'gear.yaml'
+    path.write_text(yaml.safe_dump(data))
+    return str(path)
+
+
+@pytest.mark.parametrize(('tolerances', 'needle'), [
+    ({'distribution': 'uniform', 'links_mm': {'GH': -0.5}}, 'a tolerance must be >= 0'),
+    ({'distribution': 'uniform', 'links_mm': {'HI': 200.0}},
+     'is not smaller than the length HI_mm'),
+    ({'distribution': 'uniform', 'links_mm': {'GI': 0.1}}, "unknown parameter 'tolerances"),
+    ({'distribution': 'uniform', 'actuator': {'rate_mm_s': 0.1}},
+     "unknown parameter 'tolerances.actuator.rate_mm_s'"),
+])
+def test_bad_tolerances_are_one_line_and_exit_2(tmp_path: Path, tolerances: dict[str, Any],
+                                                needle: str) -> None:
+    """A negative tolerance, one larger than its length, an unknown parameter name."""
+    config = _write(tmp_path, tolerances)
+    for args in (('tolerance', '--config', config), ('dyad', '--tolerance', '--config', config),
+                 ('sensitivity', '--config', config)):
+        line = one_line_error(run(*args))
+        assert needle in line and config in line
+
+
+@pytest.mark.parametrize('args', [
+    ('tolerance', '--samples', '1'), ('tolerance', '--samples', 'many'),
+    ('tolerance', '--stations', '1'), ('tolerance', '--seed', '-1'),
+    ('dyad', '--tolerance', '--yield', '1'), ('dyad', '--tolerance', '--samples', '1'),
+    ('sensitivity', '--s-mm', '0'), ('sensitivity', '--s-mm', '300'),
+])
+def test_bad_arguments_are_one_line_and_exit_2(args: tuple[str, ...]) -> None:
+    """N < 2, a yield of 1, a length where the linkage cannot assemble (ABC open at 300 mm)."""
+    one_line_error(run(*args))
+
+
+def test_tolerance_needs_a_tolerances_section(tmp_path: Path) -> None:
+    """The plain Table 2 file has none: the command says so in one line."""
+    line = one_line_error(run('tolerance', '--config', _write(tmp_path, None)))
+    assert 'no tolerances section' in line
+
+
+def test_dyad_tolerance_reports_the_pair_its_yield_and_the_nominal_pair() -> None:
+    """Eq. (38) with g - h held, sized for a yield, beside the nominal Eq. (38) pair.
+
+    The nominal pair (197.16, 192.15) mm of Section 3.4 sits on the boundary, so under
+    tolerances about half its mechanisms fail; the sized pair reaches the yield within
+    4 of its standard errors.
+    """
+    result = run('dyad', '--tolerance', '--yield', '0.99', '--samples', '20000', '--json')
+    assert result.returncode == 0, result.stderr
+    out = json.loads(result.stdout)
+    tol = out['tolerance']
+    assert out['corrective_g_mm'] == pytest.approx(tol['nominal_g_mm'], abs=1e-9)
+    assert round(tol['nominal_g_mm'], 2) == 197.16 and round(tol['nominal_h_mm'], 2) == 192.15
+    assert abs(tol['yield'] - 0.99) <= 4 * tol['yield_se']
+    assert abs(tol['nominal_yield'] - 0.5) <= 4 * tol['nominal_yield_se']
+    assert tol['g_mm'] - tol['h_mm'] == pytest.approx(TABLE2.GH_mm - TABLE2.HI_mm)
+    assert tol['span_mm'] > tol['nominal_span_mm']
+    text = run('dyad', '--tolerance', '--samples', '2000')
+    assert text.returncode == 0, text.stderr
+    assert 'pair for yield 0.9973' in text.stdout and 'nominal pair' in text.stdout
+
+
+def test_plots_are_written_and_matplotlib_stays_out_otherwise(tmp_path: Path) -> None:
+    """--plot writes PNGs; without it the command never imports matplotlib."""
+    out = tmp_path / 'plots'
+    result = run('tolerance', '--samples', '300', '--stations', '20', '--plot', str(out))
+    assert result.returncode == 0, result.stderr
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ['tolerance_mu_H_extremes.png', 'tolerance_stretch_margin.png',
+                     'tolerance_tornado.png']
+    tornado = tmp_path / 'tornado.png'
+    assert run('sensitivity', '--plot', str(tornado), '--config',
+               str(TOLERANCES_FILE)).returncode == 0
+    for png in [*out.iterdir(), tornado]:
+        assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' and png.stat().st_size > 10_000
+    probe = ('import sys\nfrom gear_kinematics.cli.main import main\n'
+             "code = main(['tolerance', '--samples', '20', '--stations', '5', '--json'])\n"
+             "code |= main(['sensitivity', '--json'])\n"
+             "sys.exit(code or 3 * ('matplotlib' in sys.modules))\n")
+    check = subprocess.run([sys.executable, '-c', probe], capture_output=True, text=True,
+                           timeout=300, check=False)
+    assert check.returncode == 0, check.stderr
