@@ -2,6 +2,11 @@
 
 Levels follow diagnostic_msgs/DiagnosticStatus: OK 0, WARN 1, ERROR 2, STALE 3. Values are
 in SI (m, rad), each key naming its unit; messages are for people and quote degrees.
+
+Two costs: the ``*_level`` functions decide a level from a few comparisons against
+:class:`Limits` (the node calls them once per sample), and the ``*_status`` builders format
+the whole status (text and values), which the node only does when it publishes: at 1 Hz, or
+when a level changes. A status that has not changed is not rebuilt per sample.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ DYAD = 'Guiding dyad'
 INPUT = 'Actuator input'
 TRANSMISSION_B = 'Transmission angle at B'
 RECORDER = 'Recorder'
+OVERRUN = 'Input overrun'
 
 
 class Status(NamedTuple):
@@ -32,6 +38,42 @@ class Status(NamedTuple):
 
 def _fmt(value: float) -> str:
     return f'{value:.6g}'
+
+
+class Limits(NamedTuple):
+    """The thresholds the levels are decided by, from the geometry (mm and degrees)."""
+
+    stroke_min_mm: float
+    stroke_max_mm: float
+    gamma_min_deg: float
+    stretch_mm: float           # g + h: d2 at the stretch dead centre
+    fold_mm: float              # |g - h|: d2 at the fold dead centre
+
+
+def limits(geometry: Geometry) -> Limits:
+    """The :class:`Limits` of a geometry (compute once, use per sample)."""
+    lo, hi = sorted((geometry.s0_mm, geometry.s_end_mm))
+    return Limits(lo, hi, geometry.gamma_min_deg, geometry.GH_mm + geometry.HI_mm,
+                  abs(geometry.GH_mm - geometry.HI_mm))
+
+
+def input_level(lim: Limits, s_mm: float) -> int:
+    """OK within the stroke, WARN beyond it (a valid length; rejected ones are ERROR)."""
+    return OK if lim.stroke_min_mm <= s_mm <= lim.stroke_max_mm else WARN
+
+
+def dyad_level(lim: Limits, d2_mm: float, mu_H_deg: float | None) -> int:
+    """ERROR at or past a dead centre, WARN outside the gamma_min band, else OK."""
+    if mu_H_deg is None or d2_mm >= lim.stretch_mm or d2_mm <= lim.fold_mm:
+        return ERROR
+    gamma = lim.gamma_min_deg
+    return WARN if mu_H_deg < gamma or mu_H_deg > 180.0 - gamma else OK
+
+
+def transmission_b_level(lim: Limits, mu_B_deg: float) -> int:
+    """OK within the gamma_min band, else WARN."""
+    gamma = lim.gamma_min_deg
+    return WARN if mu_B_deg < gamma or mu_B_deg > 180.0 - gamma else OK
 
 
 def dyad_status(geometry: Geometry, d2_mm: float, mu_H_deg: float | None) -> Status:
@@ -129,3 +171,43 @@ def stale_input_status(geometry: Geometry, age_s: float | None, timeout_s: float
     return Status(INPUT, STALE, message, (
         ('stroke_min_m', _fmt(lo * M_PER_MM)), ('stroke_max_m', _fmt(hi * M_PER_MM)),
         (GEAR_POSITION_KEY, FAULT)))
+
+
+def overrun_status(*, window_s: float, received: int, processed: int, busy_s: float,
+                   callback_p50_us: float | None, input_depth: int) -> Status:
+    """The input's overrun: WARN when samples arrived faster than the node solved them.
+
+    The node takes every sample waiting and, when too many waited, solves only the newest, so
+    its lag stays bounded; the samples it skipped are recorded but not solved.
+
+    Parameters
+    ----------
+    window_s : float
+        The span the counts cover, s.
+    received, processed : int
+        Input samples taken, and of them solved or rejected, in that span; the rest were
+        skipped.
+    busy_s : float
+        Time spent handling input in that span, s (its share is the duty cycle).
+    callback_p50_us : float or None
+        Median time from taking the input to the last publish, us (None: no sample).
+    input_depth : int
+        The input subscription's queue depth (keep-last), samples.
+    """
+    skipped = received - processed
+    span = max(window_s, 1e-9)
+    received_hz, processed_hz = received / span, processed / span
+    duty = busy_s / span
+    values = (('received_hz', _fmt(received_hz)), ('processed_hz', _fmt(processed_hz)),
+              ('skipped', str(skipped)), ('duty_cycle', _fmt(duty)),
+              ('callback_path_p50_us', 'nan' if callback_p50_us is None
+               else _fmt(callback_p50_us)),
+              ('input_depth', str(input_depth)), ('window_s', _fmt(window_s)))
+    if skipped > 0:
+        return Status(OVERRUN, WARN,
+                      f'input overrun: {skipped} of {received} samples skipped in '
+                      f'{window_s:.2f} s (newest wins): received {received_hz:.0f} Hz, '
+                      f'processed {processed_hz:.0f} Hz, duty cycle {100.0 * duty:.0f} %',
+                      values)
+    return Status(OVERRUN, OK, f'no input skipped: received {received_hz:.0f} Hz, duty cycle '
+                  f'{100.0 * duty:.0f} %', values)

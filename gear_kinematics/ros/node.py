@@ -3,159 +3,223 @@
 It takes the actuator length (subscribe mode) or generates the stroke (generate mode), solves
 the linkage once per sample, and publishes the joint states, the Cartesian kinematics of
 every mobile joint, RViz markers and diagnostics, all in SI units with one stamp per update.
-This module is the only one that imports rclpy; the mechanics live in the layers below it.
+
+Each message is serialized once, by :mod:`gear_kinematics.wire.encode`; the node publishes
+those bytes raw and records the same bytes. In subscribe mode :func:`main` runs
+:class:`InputLoop`: it waits on the input and the node's other entities, takes every input
+sample waiting and solves them, or only the newest when more than :data:`MAX_BATCH_SOLVED`
+waited: input that comes faster than the node can solve never builds a lag (the newest
+sample wins, and the ``Input overrun`` status says so). Timers and the parameter services
+are left to an ordinary executor.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 import math
 import signal
+import statistics
 import sys
 import threading
-from typing import Any
+import time
+from typing import Any, NamedTuple
 
-from builtin_interfaces.msg import Time as TimeMsg
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, Transform, Twist
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import (
     FloatingPointRange,
-    IntegerRange,
     ParameterDescriptor,
     SetParametersResult,
 )
 import rclpy
+from rclpy.callback_groups import CallbackGroup
 from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.publisher import Publisher
 from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
+from rclpy.utilities import try_shutdown
 from sensor_msgs.msg import JointState
-from std_msgs.msg import ColorRGBA, Float64, String
-from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
-from visualization_msgs.msg import Marker, MarkerArray
+from std_msgs.msg import Float64, String
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+from visualization_msgs.msg import MarkerArray
 
-from gear_kinematics.errors import AssemblyError, GearKinematicsError
+from gear_kinematics.errors import AssemblyError, GearKinematicsError, Loop
 from gear_kinematics.model.actuator import ActuatorSample, RateEstimator, StrokeLaw
 from gear_kinematics.model.config import default_config_path, load_geometry
-from gear_kinematics.model.kinematics import d2_mm, REASON_DYAD, solve
+from gear_kinematics.model.kinematics import d2_mm, solve_scalar
 from gear_kinematics.model.topology import MOBILE_JOINTS
 from gear_kinematics.ros import diagnostics as health
-from gear_kinematics.wire import topics
-from gear_kinematics.wire.si import JOINT_NAMES, M_PER_MM, state_si, StateSI
+from gear_kinematics.ros import qos
+from gear_kinematics.ros.markers import MechanismMarkers
+from gear_kinematics.wire import msgdefs, topics
+from gear_kinematics.wire.encode import (
+    diagnostic_array_cdr,
+    DiagnosticStatusData,
+    float64_cdr,
+    float64_value,
+    JointStateTemplate,
+    JointTrajectoryTemplate,
+    string_cdr,
+)
+from gear_kinematics.wire.si import JOINT_NAMES, M_PER_MM, state_si
 
 NODE_NAME = 'gear_kinematics'
 HARDWARE_ID = 'landing_gear_retraction_linkage'
 
-TOPIC_INPUT = topics.INPUT
-TOPIC_JOINT_STATES = topics.JOINT_STATES
-TOPIC_JOINTS = topics.JOINTS
-TOPIC_MARKERS = topics.MARKERS
-TOPIC_DIAGNOSTICS = topics.DIAGNOSTICS
-TOPIC_GEAR_POSITION = topics.GEAR_POSITION
-
-OUTPUT_DEPTH = 1000          # one second of a 1 kHz burst
 MARKER_PERIOD_S = 0.1        # markers are decimated to 10 Hz
+_MARKER_PERIOD_NS = int(MARKER_PERIOD_S * 1e9)
 DIAGNOSTIC_PERIOD_S = 1.0
 STALE_CHECK_PERIOD_S = 0.05
 SPIN_PERIOD_S = 0.1          # longest wait before a signal is noticed
-RECORDING_SWITCH_INTERVAL_S = 0.0005
-FLOAT_PARAMETERS = ('rate_hz', 'hold_s', 'input_timeout_s', 'rate_window_s')
+MAX_PATH_SAMPLES = 100_000   # callback-path durations kept per diagnostic window
+#: Input samples found waiting at one wake-up that are all solved; more: only the newest.
+MAX_BATCH_SOLVED = 8
 
-# The skeleton drawn in mechanism/markers: the actuator, the rigid block, the guiding dyad.
-LINKS = (('A', 'B'), ('B', 'C'), ('C', 'I'), ('C', 'D'), ('J', 'E'), ('E', 'F'), ('K', 'L'),
-         ('G', 'H'), ('H', 'I'))
-FIXED = ('A', 'C', 'G')
-
-
-def _type_name(msg_type: Any) -> str:
-    """'pkg/msg/Type' of an rclpy message class."""
-    return f'{msg_type.__module__.split(".")[0]}/msg/{msg_type.__name__}'
+#: The float parameters and their ranges; an integer given for one is taken as that float.
+FLOAT_RANGES: dict[str, tuple[float, float]] = {
+    'rate_hz': (0.1, 10000.0),
+    'hold_s': (0.0, 3600.0),
+    'input_timeout_s': (0.001, 3600.0),
+    'rate_window_s': (0.001, 10.0),
+}
 
 
 def _descriptor(description: str, *, read_only: bool = False,
-                float_range: tuple[float, float] | None = None,
-                int_range: tuple[int, int] | None = None) -> ParameterDescriptor:
+                float_range: str | None = None) -> ParameterDescriptor:
     descriptor = ParameterDescriptor(description=description, read_only=read_only)
     if float_range is not None:
-        descriptor.floating_point_range = [FloatingPointRange(
-            from_value=float(float_range[0]), to_value=float(float_range[1]), step=0.0)]
-    if int_range is not None:
-        descriptor.integer_range = [IntegerRange(from_value=int_range[0],
-                                                 to_value=int_range[1], step=1)]
+        # dynamic_typing lets `-p rate_hz:=200` (an integer) through; _validate_parameters
+        # then holds the value to a number in range, and _coerce_parameters makes later sets
+        # doubles.
+        low, high = FLOAT_RANGES[float_range]
+        descriptor.dynamic_typing = True
+        descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high,
+                                                              step=0.0)]
     return descriptor
+
+
+class _TakenByTheLoop(CallbackGroup):
+    """The input's callback group: no executor runs it, :class:`InputLoop` takes its samples."""
+
+    def can_execute(self, entity: Any) -> bool:
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        return None
+
+
+class _Window:
+    """Input counts over one diagnostic window (wall time), for the Input overrun status."""
+
+    __slots__ = ('start_s', 'received', 'processed', 'busy_ns', 'paths_ns')
+
+    def __init__(self) -> None:
+        self.start_s = time.monotonic()
+        self.received = 0
+        self.processed = 0
+        self.busy_ns = 0
+        self.paths_ns: list[int] = []
+
+
+class _Latest(NamedTuple):
+    """The last solved sample, from which its statuses are built when they are published."""
+
+    s_mm: float
+    d2_mm: float
+    mu_H_deg: float
+    mu_B_deg: float
+    previous_position: str | None
 
 
 class GearKinematicsNode(Node):
     """Mechanism-state publisher for a landing-gear retraction linkage.
+
+    Parameters
+    ----------
+    take_input_in_loop : bool
+        Subscribe mode: leave the input subscription to :class:`InputLoop` (what
+        :func:`main` does) instead of to an executor's callbacks.
+    **kwargs
+        Passed to :class:`rclpy.node.Node`.
 
     Raises
     ------
     GearKinematicsError
         If the geometry file cannot be loaded (a one-line reason).
     ParameterException
-        If a parameter given at start is out of its declared range.
+        If a parameter given at start is of the wrong type or out of its declared range.
     """
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, *, take_input_in_loop: bool = False, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_pre_set_parameters_callback(self._coerce_parameters)
         self._declare_parameters()
         self.mode: str = self.get_parameter('mode').value
         self.geometry = load_geometry(self.get_parameter('config').value)
-        self.rate_hz: float = self.get_parameter('rate_hz').value
+        self._limits = health.limits(self.geometry)
+        self.rate_hz = self._float('rate_hz')
         self.frame_id: str = self.get_parameter('frame_id').value
-        self.input_timeout_s: float = self.get_parameter('input_timeout_s').value
-        self.law = StrokeLaw(self.geometry, self.get_parameter('hold_s').value,
+        self.input_timeout_s = self._float('input_timeout_s')
+        self.law = StrokeLaw(self.geometry, self._float('hold_s'),
                              self.get_parameter('loop').value)
-        self.estimator = RateEstimator(self.get_parameter('rate_window_s').value,
+        self.estimator = RateEstimator(self._float('rate_window_s'),
                                        reset_after_s=self.input_timeout_s)
-        self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
+        self._ros_clock = self.get_clock()
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
 
-        reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=OUTPUT_DEPTH,
-                              reliability=ReliabilityPolicy.RELIABLE,
-                              durability=DurabilityPolicy.VOLATILE)
-        self.qos_output = reliable
-        self._pub_joint_states = self.create_publisher(JointState, TOPIC_JOINT_STATES, reliable)
-        self._pub_joints = self.create_publisher(MultiDOFJointTrajectory, TOPIC_JOINTS, reliable)
-        self._pub_markers = self.create_publisher(MarkerArray, TOPIC_MARKERS, 10)
-        self._pub_diagnostics = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, 10)
-        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.qos_latched = latched
-        self._pub_gear_position = self.create_publisher(String, TOPIC_GEAR_POSITION, latched)
-        self._gear_position: str | None = None
-
-        self._joint_states = JointState(name=list(JOINT_NAMES))
-        self._joints = self._make_joints_message()
-        self._markers = self._make_markers()
+        published = qos.PUBLISHED
+        self._pub_joint_states = self.create_publisher(JointState, topics.JOINT_STATES,
+                                                       published[topics.JOINT_STATES])
+        self._pub_joints = self.create_publisher(MultiDOFJointTrajectory, topics.JOINTS,
+                                                 published[topics.JOINTS])
+        self._pub_markers = self.create_publisher(MarkerArray, topics.MARKERS,
+                                                  published[topics.MARKERS])
+        self._pub_diagnostics = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
+                                                      published[topics.DIAGNOSTICS])
+        self._pub_gear_position = self.create_publisher(String, topics.GEAR_POSITION,
+                                                        published[topics.GEAR_POSITION])
+        self._joint_states_topic = self._pub_joint_states.topic_name
+        self._joints_topic = self._pub_joints.topic_name
+        self._joint_states = JointStateTemplate(JOINT_NAMES, self.frame_id)
+        self._joints = JointTrajectoryTemplate(MOBILE_JOINTS, self.frame_id)
+        self._markers = MechanismMarkers(self.geometry, self.frame_id)
         self._last_marker_ns: int | None = None
+        self._gear_position: str | None = None
 
         self._recorder: Any = None
         self._recorder_error_logged = False
         self._statuses: dict[str, health.Status] = {}
         self._published_levels: dict[str, int] = {}
+        self._latest: _Latest | None = None
         self._last_input_ns: int | None = None
         self._last_s_mm = self.geometry.s0_mm
+        self._window = _Window()
+        self._window_p50s_us: list[float] = []
 
+        self.input_subscription: Subscription | None = None
         if self.mode == 'generate':
-            self._pub_input = self.create_publisher(Float64, TOPIC_INPUT, reliable)
-            self._input = Float64()
+            self._pub_input = self.create_publisher(Float64, topics.INPUT,
+                                                    published[topics.INPUT])
+            self._input_topic = self._pub_input.topic_name
             self._law_start_ns: int | None = None
             self.create_timer(1.0 / self.rate_hz, self._on_generate_tick)
         else:
-            best_effort = self.get_parameter('input_best_effort').value
-            input_qos = QoSProfile(
-                history=HistoryPolicy.KEEP_LAST, depth=OUTPUT_DEPTH,
-                reliability=(ReliabilityPolicy.BEST_EFFORT if best_effort
-                             else ReliabilityPolicy.RELIABLE))
-            self.qos_input = input_qos
-            subscription = self.create_subscription(Float64, TOPIC_INPUT, self._on_input,
-                                                    input_qos)
-            self._input_topic = subscription.topic_name
+            self._input_qos = qos.input_qos(self.get_parameter('input_best_effort').value)
+            self.input_subscription = self.create_subscription(
+                Float64, topics.INPUT, self._on_input_message, self._input_qos, raw=True,
+                callback_group=_TakenByTheLoop() if take_input_in_loop else None)
+            self._input_topic = self.input_subscription.topic_name
             self._set_status(health.stale_input_status(self.geometry, None,
                                                        self.input_timeout_s))
+            self._set_status(self._overrun_status(reset=False))
             self.create_timer(STALE_CHECK_PERIOD_S, self._on_stale_check)
         self._open_recorder(self.get_parameter('record_path').value)
         self.create_timer(DIAGNOSTIC_PERIOD_S, self._on_diagnostic_tick)
@@ -166,28 +230,19 @@ class GearKinematicsNode(Node):
 
     # Parameters -------------------------------------------------------------------------
 
-    def _accept_integers_for_floats(self, names: tuple[str, ...]) -> None:
-        """Let `-p rate_hz:=200` mean 200.0: ROS would refuse an integer for a double."""
-        overrides = getattr(self, '_parameter_overrides', None)  # rclpy keeps them here
-        if not isinstance(overrides, dict):
-            return
-        for name in names:
-            given = overrides.get(name)
-            if given is not None and given.type_ == Parameter.Type.INTEGER:
-                overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(given.value))
+    def _float(self, name: str) -> float:
+        return float(self.get_parameter(name).value)
 
     def _declare_parameters(self) -> None:
-        self._accept_integers_for_floats(FLOAT_PARAMETERS)
         self.declare_parameter('mode', 'generate', _descriptor(
             'generate: the node runs the stroke law itself; subscribe: it follows '
-            f'{TOPIC_INPUT} (std_msgs/Float64, m)', read_only=True))
+            f'{topics.INPUT} (std_msgs/Float64, m)', read_only=True))
         self.declare_parameter('config', str(default_config_path()), _descriptor(
             'geometry YAML file (mm, deg)', read_only=True))
         self.declare_parameter('rate_hz', 100.0, _descriptor(
-            'publish rate in generate mode, Hz', read_only=True, float_range=(0.1, 10000.0)))
+            'publish rate in generate mode, Hz', read_only=True, float_range='rate_hz'))
         self.declare_parameter('hold_s', 1.0, _descriptor(
-            'time held at each end of the stroke before moving, s',
-            float_range=(0.0, 3600.0)))
+            'time held at each end of the stroke before moving, s', float_range='hold_s'))
         self.declare_parameter('loop', False, _descriptor(
             'generate mode: repeat retract/extend cycles instead of one stroke and hold'))
         self.declare_parameter('frame_id', 'gear_base', _descriptor(
@@ -195,219 +250,274 @@ class GearKinematicsNode(Node):
         self.declare_parameter('record_path', '', _descriptor(
             'directory to record to (rosbag2 MCAP); empty: no recording', read_only=True))
         self.declare_parameter('input_timeout_s', 0.5, _descriptor(
-            'subscribe mode: input older than this is stale, s', float_range=(0.001, 3600.0)))
+            'subscribe mode: input older than this is stale, s', float_range='input_timeout_s'))
         self.declare_parameter('input_best_effort', False, _descriptor(
             'subscribe mode: best-effort input QoS instead of reliable', read_only=True))
         self.declare_parameter('rate_window_s', 0.05, _descriptor(
             'subscribe mode: window of the least-squares rate estimator, s', read_only=True,
-            float_range=(0.001, 10.0)))
+            float_range='rate_window_s'))
         mode = self.get_parameter('mode').value
         if mode not in ('generate', 'subscribe'):
             raise InvalidParameterValueException('mode', mode,
                                                  "expected 'generate' or 'subscribe'")
-        if not self.get_parameter('frame_id').value:
-            raise InvalidParameterValueException('frame_id', '', 'must not be empty')
 
-    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+    @staticmethod
+    def _coerce_parameters(params: list[Parameter]) -> list[Parameter]:
+        """An integer set for a float parameter becomes that float (a double)."""
+        return [Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+                if p.name in FLOAT_RANGES and p.type_ == Parameter.Type.INTEGER else p
+                for p in params]
+
+    @staticmethod
+    def _validate_parameters(params: list[Parameter]) -> SetParametersResult:
+        """Refuse, with a reason, what the descriptors alone let through."""
         for param in params:
             if param.name == 'frame_id' and not param.value:
                 return SetParametersResult(successful=False, reason='frame_id must not be empty')
+            if param.name in FLOAT_RANGES:
+                low, high = FLOAT_RANGES[param.name]
+                value = param.value
+                if param.type_ not in (Parameter.Type.DOUBLE, Parameter.Type.INTEGER) \
+                        or not low <= value <= high:
+                    return SetParametersResult(
+                        successful=False,
+                        reason=f'{param.name} must be a number in [{low:g}, {high:g}], '
+                               f'got {value!r}')
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, params: list[Parameter]) -> None:
         for param in params:
             if param.name == 'frame_id':
                 self.frame_id = param.value
-                for marker in self._markers.markers:
-                    marker.header.frame_id = param.value
+                # The layouts hold the frame: rebuilt here, off the per-sample path.
+                self._joint_states = JointStateTemplate(JOINT_NAMES, self.frame_id)
+                self._joints = JointTrajectoryTemplate(MOBILE_JOINTS, self.frame_id)
+                self._markers.frame_id = self.frame_id
             elif param.name in ('hold_s', 'loop'):
-                self.law = StrokeLaw(self.geometry, self.get_parameter('hold_s').value,
+                self.law = StrokeLaw(self.geometry, self._float('hold_s'),
                                      self.get_parameter('loop').value)
+            elif param.name == 'use_sim_time':
+                self._sim_time = bool(param.value)
             elif param.name == 'input_timeout_s':
-                self.input_timeout_s = param.value
-                self.estimator.reset_after_s = param.value
+                self.input_timeout_s = float(param.value)
+                self.estimator.reset_after_s = self.input_timeout_s
 
     # Inputs -----------------------------------------------------------------------------
 
     def _on_generate_tick(self) -> None:
-        now = self.get_clock().now()
-        now_ns = now.nanoseconds
+        now_ns = self.now_ns()
         if now_ns == 0:  # sim time before the first /clock message
             return
         if self._law_start_ns is None:
             self._law_start_ns = now_ns
         sample = self.law.sample((now_ns - self._law_start_ns) * 1e-9)
-        stamp = now.to_msg()
-        self._input.data = sample.s_mm * M_PER_MM
-        self._pub_input.publish(self._input)
-        self._update(stamp, now_ns, sample)
-        self._record(self._pub_input, self._input, now_ns)
+        data = float64_cdr(sample.s_mm * M_PER_MM)
+        self._pub_input.publish(data)
+        self._update(now_ns, sample)
+        self._record(self._input_topic, data, now_ns)
 
-    def _on_input(self, msg: Float64) -> None:
-        now = self.get_clock().now()
-        now_ns = now.nanoseconds
-        if self._recorder is not None:
-            self._recorder.write(self._input_topic, msg, now_ns)  # bad input is data too
-        s_m = msg.data
+    def _on_input_message(self, data: bytes) -> None:
+        """Subscribe mode under an ordinary executor: one sample per callback."""
+        self.take_inputs([data], time.perf_counter_ns())
+
+    def now_ns(self) -> int:
+        """The node's clock, ns: the system clock unless use_sim_time (then /clock)."""
+        # rcl's system time is CLOCK_REALTIME, which time.time_ns() reads in 1/40 the time.
+        return self._ros_clock.now().nanoseconds if self._sim_time else time.time_ns()
+
+    def take_inputs(self, batch: Sequence[bytes], entry_ns: int) -> None:
+        """Handle the input samples taken at once, oldest first: record all, solve some.
+
+        A batch of at most :data:`MAX_BATCH_SOLVED` samples is solved whole; a longer one
+        means the node is behind (input faster than it can solve, or a stall), and only its
+        newest sample is solved: the newest sample wins, the others are recorded but not
+        solved, and the Input overrun status turns WARN. So a lag never builds up: it stays
+        below about MAX_BATCH_SOLVED solves.
+
+        Parameters
+        ----------
+        batch : sequence of bytes
+            Raw std_msgs/Float64 CDR, as taken from the subscription.
+        entry_ns : int
+            ``time.perf_counter_ns()`` when taking began: the callback path's start.
+        """
+        now_ns = self.now_ns()
+        recorder = self._recorder
+        if recorder is not None:
+            for data in batch:  # bad input is data too
+                recorder.write(self._input_topic, data, now_ns)
+        window = self._window
+        window.received += len(batch)
+        if len(batch) > MAX_BATCH_SOLVED:
+            batch = batch[-1:]
+            if self._published_levels.get(health.OVERRUN) != health.WARN:
+                self._set_status(self._overrun_status(reset=False))  # now, not at the tick
+        paths = window.paths_ns
+        for i, data in enumerate(batch):
+            window.processed += 1
+            self._take_one(data, now_ns if i == 0 else self.now_ns())
+            done_ns = time.perf_counter_ns()
+            took_ns = done_ns - entry_ns
+            entry_ns = done_ns
+            window.busy_ns += took_ns
+            if len(paths) < MAX_PATH_SAMPLES:
+                paths.append(took_ns)
+
+    def _take_one(self, data: bytes, now_ns: int) -> None:
+        try:
+            s_m = float64_value(data)
+        except ValueError as exc:
+            self._reject(f'input rejected: {exc}')
+            return
         if not math.isfinite(s_m) or s_m <= 0.0:
             self._reject(f'actuator length {s_m!r} m is not a positive finite number')
             return
-        s_mm = s_m / M_PER_MM
-        sample = self.estimator.update(now_ns * 1e-9, s_mm)
-        if self._update(now.to_msg(), now_ns, sample):
+        sample = self.estimator.update(now_ns * 1e-9, s_m / M_PER_MM)
+        if self._update(now_ns, sample):
             self._last_input_ns = now_ns
 
     def _reject(self, reason: str) -> None:
+        self._build_sample_statuses()
         self._set_status(health.input_status(self.geometry, self._last_s_mm, rejected=reason))
         self.get_logger().warning(reason, throttle_duration_sec=1.0)
 
     def _on_stale_check(self) -> None:
-        now_ns = self.get_clock().now().nanoseconds
+        now_ns = self.now_ns()
         last = self._last_input_ns
         age_s = None if last is None else (now_ns - last) * 1e-9
-        current = self._statuses.get(health.INPUT)
         if age_s is None or age_s > self.input_timeout_s:
-            if current is None or current.level not in (health.STALE, health.ERROR):
+            if self._current_input_level() not in (health.STALE, health.ERROR):
+                self._build_sample_statuses()
                 self._set_status(health.stale_input_status(self.geometry, age_s,
                                                            self.input_timeout_s))
 
+    def _current_input_level(self) -> int | None:
+        if self._latest is not None:
+            return health.input_level(self._limits, self._latest.s_mm)
+        current = self._statuses.get(health.INPUT)
+        return None if current is None else current.level
+
     # The update -------------------------------------------------------------------------
 
-    def _update(self, stamp: TimeMsg, now_ns: int, sample: ActuatorSample) -> bool:
+    def _update(self, now_ns: int, sample: ActuatorSample) -> bool:
         """Solve one sample and publish it; False if the mechanism cannot assemble there."""
         try:
-            solution = solve(self.geometry, sample.s_mm, sample.s_dot_mm_s,
-                             sample.s_ddot_mm_s2)
+            solution = solve_scalar(self.geometry, sample.s_mm, sample.s_dot_mm_s,
+                                    sample.s_ddot_mm_s2)
         except AssemblyError as exc:
             self.estimator.reset()  # an impossible length must not steer the rate estimate
-            if exc.reason == REASON_DYAD:  # ABC closes, the dyad is at or past a dead centre
+            self._build_sample_statuses()
+            if exc.loop is Loop.DYAD:  # ABC closes, the dyad is at or past a dead centre
                 d2 = float(d2_mm(self.geometry, sample.s_mm))
                 self._set_status(health.dyad_status(self.geometry, d2, None))
             self._reject(f'actuator length {sample.s_mm * M_PER_MM!r} m rejected: '
                          f'{exc.reason}')
             return False
         state = state_si(solution)
-        js = self._joint_states
-        js.header.stamp = stamp
-        js.header.frame_id = self.frame_id
-        js.position = state.joint_position
-        js.velocity = state.joint_velocity
-        self._pub_joint_states.publish(js)
-        self._publish_joints(stamp, state)
-        self._record(self._pub_joint_states, js, now_ns)
-        self._record(self._pub_joints, self._joints, now_ns)
-        if self._last_marker_ns is None or now_ns - self._last_marker_ns >= MARKER_PERIOD_S * 1e9:
+        joint_states = self._joint_states.encode(now_ns, state.joint_position,
+                                                 state.joint_velocity)
+        self._pub_joint_states.publish(joint_states)
+        joints = self._joints.encode(now_ns, state.position_xy_m, state.velocity_xy_m_s,
+                                     state.acceleration_xy_m_s2)
+        self._pub_joints.publish(joints)
+        recorder = self._recorder
+        if recorder is not None:
+            recorder.write(self._joint_states_topic, joint_states, now_ns)
+            recorder.write(self._joints_topic, joints, now_ns)
+        last_marker = self._last_marker_ns
+        if last_marker is None or now_ns - last_marker >= _MARKER_PERIOD_NS \
+                or now_ns < last_marker:
             self._last_marker_ns = now_ns
-            self._publish_markers(stamp, state)
-            self._record(self._pub_markers, self._markers, now_ns)
-        self._last_s_mm = sample.s_mm
-        geometry = self.geometry
-        self._set_status(health.input_status(geometry, sample.s_mm,
-                                             previous_position=self._gear_position))
-        self._set_status(health.dyad_status(geometry, float(solution.d2_mm),
-                                            float(solution.mu_H_deg)))
-        self._set_status(health.transmission_b_status(geometry, float(solution.mu_B_deg)))
+            markers = self._markers.encode(now_ns, state)
+            self._pub_markers.publish(markers)
+            self._record(self._pub_markers.topic_name, markers, now_ns)
+        s_mm = sample.s_mm
+        self._last_s_mm = s_mm
+        # Levels only, per sample; the statuses' text is built when they are published.
+        lim = self._limits
+        previous = self._gear_position
+        self._latest = _Latest(s_mm, solution.d2_mm, solution.mu_H_deg, solution.mu_B_deg,
+                               previous)
+        position = health.gear_position(self.geometry, s_mm, previous)
+        if position != previous:
+            self._publish_gear_position(position)
+        levels = self._published_levels
+        if (levels.get(health.INPUT) != health.input_level(lim, s_mm)
+                or levels.get(health.DYAD) != health.dyad_level(lim, solution.d2_mm,
+                                                                 solution.mu_H_deg)
+                or levels.get(health.TRANSMISSION_B) != health.transmission_b_level(
+                    lim, solution.mu_B_deg)):
+            self._publish_diagnostics()
         return True
 
-    def _make_joints_message(self) -> MultiDOFJointTrajectory:
-        n = len(MOBILE_JOINTS)
-        point = MultiDOFJointTrajectoryPoint(
-            transforms=[Transform() for _ in range(n)],
-            velocities=[Twist() for _ in range(n)],
-            accelerations=[Twist() for _ in range(n)])
-        for transform in point.transforms:
-            transform.rotation.w = 1.0
-        return MultiDOFJointTrajectory(joint_names=list(MOBILE_JOINTS), points=[point])
-
-    def _publish_joints(self, stamp: TimeMsg, state: StateSI) -> None:
-        msg = self._joints
-        msg.header.stamp = stamp
-        msg.header.frame_id = self.frame_id
-        point = msg.points[0]
-        for transform, velocity, acceleration, p, v, a in zip(
-                point.transforms, point.velocities, point.accelerations,
-                state.position_m, state.velocity_m_s, state.acceleration_m_s2, strict=True):
-            translation = transform.translation
-            translation.x, translation.y = p
-            linear = velocity.linear
-            linear.x, linear.y = v
-            linear = acceleration.linear
-            linear.x, linear.y = a
-        self._pub_joints.publish(msg)
-
-    def _make_markers(self) -> MarkerArray:
-        def marker(marker_id: int, kind: int, ns: str) -> Marker:
-            m = Marker(ns=ns, id=marker_id, type=kind, action=Marker.ADD)
-            m.header.frame_id = self.frame_id
-            m.pose.orientation.w = 1.0
-            return m
-
-        lines = marker(0, Marker.LINE_LIST, 'links')
-        lines.scale.x = 0.01
-        lines.color = ColorRGBA(r=0.2, g=0.4, b=0.9, a=1.0)
-        lines.points = [Point() for _ in range(2 * len(LINKS))]
-        joints = marker(1, Marker.SPHERE_LIST, 'joints')
-        joints.scale.x = joints.scale.y = joints.scale.z = 0.03
-        joints.color = ColorRGBA(r=0.9, g=0.5, b=0.1, a=1.0)
-        names = FIXED + MOBILE_JOINTS
-        joints.points = [Point() for _ in names]
-        texts = []
-        for i, name in enumerate(names):
-            text = marker(2 + i, Marker.TEXT_VIEW_FACING, 'labels')
-            text.text = name
-            text.scale.z = 0.05
-            text.color = ColorRGBA(r=1.0, g=1.0, b=1.0, a=1.0)
-            texts.append(text)
-        self._marker_names = names
-        return MarkerArray(markers=[lines, joints] + texts)
-
-    def _publish_markers(self, stamp: TimeMsg, state: StateSI) -> None:
-        g = self.geometry
-        where = {name: (xy[0] * M_PER_MM, xy[1] * M_PER_MM)
-                 for name, xy in (('A', g.A_mm), ('C', g.C_mm), ('G', g.G_mm))}
-        where.update(zip(MOBILE_JOINTS, (tuple(p) for p in state.position_m), strict=True))
-        lines, joints, *texts = self._markers.markers
-        for k, (a, b) in enumerate(LINKS):
-            for point, name in ((lines.points[2 * k], a), (lines.points[2 * k + 1], b)):
-                point.x, point.y = where[name]
-        for point, text, name in zip(joints.points, texts, self._marker_names, strict=True):
-            point.x, point.y = where[name]
-            text.pose.position.x, text.pose.position.y = where[name]
-            text.pose.position.z = 0.03
-        for m in self._markers.markers:
-            m.header.stamp = stamp
-        self._pub_markers.publish(self._markers)
+    def _publish_gear_position(self, position: str) -> None:
+        """Publish gear/position on change (latched, so late joiners get the last one)."""
+        self._gear_position = position
+        data = string_cdr(position)
+        self._pub_gear_position.publish(data)
+        self._record(self._pub_gear_position.topic_name, data, self.now_ns())
 
     # Diagnostics ------------------------------------------------------------------------
+
+    def _build_sample_statuses(self) -> None:
+        """Turn the last solved sample into its three statuses (at publish time only)."""
+        latest = self._latest
+        if latest is None:
+            return
+        self._latest = None
+        g = self.geometry
+        self._statuses[health.INPUT] = health.input_status(
+            g, latest.s_mm, previous_position=latest.previous_position)
+        self._statuses[health.DYAD] = health.dyad_status(g, latest.d2_mm, latest.mu_H_deg)
+        self._statuses[health.TRANSMISSION_B] = health.transmission_b_status(
+            g, latest.mu_B_deg)
 
     def _set_status(self, status: health.Status) -> None:
         self._statuses[status.name] = status
         if status.name == health.INPUT:
-            self._set_gear_position(dict(status.values)[health.GEAR_POSITION_KEY])
+            position = dict(status.values)[health.GEAR_POSITION_KEY]
+            if position != self._gear_position:
+                self._publish_gear_position(position)
         if self._published_levels.get(status.name) != status.level:
             self._publish_diagnostics()
 
-    def _set_gear_position(self, position: str) -> None:
-        """Publish gear/position on change (latched, so late joiners get the last one)."""
-        if position != self._gear_position:
-            self._gear_position = position
-            msg = String(data=position)
-            self._pub_gear_position.publish(msg)
-            self._record(self._pub_gear_position, msg, self.get_clock().now().nanoseconds)
+    def _overrun_status(self, *, reset: bool) -> health.Status:
+        window = self._window
+        paths = window.paths_ns
+        p50_us = statistics.median(paths) * 1e-3 if paths else None
+        status = health.overrun_status(
+            window_s=time.monotonic() - window.start_s, received=window.received,
+            processed=window.processed, busy_s=window.busy_ns * 1e-9,
+            callback_p50_us=p50_us, input_depth=qos.INPUT_DEPTH)
+        if reset:
+            if p50_us is not None:
+                self._window_p50s_us.append(p50_us)
+            self._window = _Window()
+        return status
 
     def _publish_diagnostics(self) -> None:
-        array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
+        self._build_sample_statuses()
+        now_ns = self.now_ns()
         prefix = self.get_name()
+        array = []
         for status in self._statuses.values():
-            array.status.append(DiagnosticStatus(
-                level=bytes([status.level]), name=f'{prefix}: {status.name}',
-                message=status.message, hardware_id=HARDWARE_ID,
-                values=[KeyValue(key=k, value=v) for k, v in status.values]))
+            array.append(DiagnosticStatusData(status.level, f'{prefix}: {status.name}',
+                                              status.message, HARDWARE_ID, status.values))
             self._published_levels[status.name] = status.level
-        if array.status:
-            self._pub_diagnostics.publish(array)
-            self._record(self._pub_diagnostics, array, self.get_clock().now().nanoseconds)
+        if array:
+            data = diagnostic_array_cdr(now_ns, array)
+            self._pub_diagnostics.publish(data)
+            self._record(self._pub_diagnostics.topic_name, data, now_ns)
+
+    def _on_diagnostic_tick(self) -> None:
+        self._check_recorder(publish=False)
+        if self.input_subscription is not None:
+            self._statuses[health.OVERRUN] = self._overrun_status(reset=True)
+        self._publish_diagnostics()
+
+    def callback_path_median_us(self) -> float | None:
+        """Median over the diagnostic windows so far of each one's callback-path median, us."""
+        return statistics.median(self._window_p50s_us) if self._window_p50s_us else None
 
     # Recording --------------------------------------------------------------------------
 
@@ -416,30 +526,26 @@ class GearKinematicsNode(Node):
         if not record_path:
             return
         from gear_kinematics.bag.writer import Recorder, TopicSpec
-        publishers = [self._pub_joint_states, self._pub_joints, self._pub_markers,
-                      self._pub_diagnostics, self._pub_gear_position]
-        specs = [TopicSpec(pub.topic_name, _type_name(pub.msg_type),
-                           self.qos_latched if pub is self._pub_gear_position else (
-                               self.qos_output if pub in publishers[:2] else None))
-                 for pub in publishers]
-        if self.mode == 'generate':
-            specs.append(TopicSpec(self._pub_input.topic_name, 'std_msgs/msg/Float64',
-                                   self.qos_output))
-        else:
-            specs.append(TopicSpec(self._input_topic, 'std_msgs/msg/Float64', self.qos_input))
+        outputs: list[tuple[Publisher, str, str]] = [
+            (self._pub_joint_states, msgdefs.JOINT_STATE, topics.JOINT_STATES),
+            (self._pub_joints, msgdefs.MULTI_DOF_JOINT_TRAJECTORY, topics.JOINTS),
+            (self._pub_markers, msgdefs.MARKER_ARRAY, topics.MARKERS),
+            (self._pub_diagnostics, msgdefs.DIAGNOSTIC_ARRAY, topics.DIAGNOSTICS),
+            (self._pub_gear_position, msgdefs.STRING, topics.GEAR_POSITION)]
+        specs = [TopicSpec(pub.topic_name, type_name, qos.PUBLISHED[topic])
+                 for pub, type_name, topic in outputs]
+        input_qos = qos.PUBLISHED[topics.INPUT] if self.mode == 'generate' else self._input_qos
+        specs.append(TopicSpec(self._input_topic, msgdefs.FLOAT64, input_qos))
         self._recorder = Recorder(record_path, topics=specs)
-        # The writer thread runs Python between its I/O; a short GIL switch interval keeps
-        # the publishing thread from waiting the default 5 ms behind it.
-        sys.setswitchinterval(RECORDING_SWITCH_INTERVAL_S)
-        self._check_recorder()
+        self._check_recorder(publish=True)
         if self._recorder.error is None:
             self.get_logger().info(f'recording to {self._recorder.file_path}')
 
-    def _record(self, publisher: Any, msg: Any, now_ns: int) -> None:
+    def _record(self, topic: str, data: bytes, now_ns: int) -> None:
         if self._recorder is not None:
-            self._recorder.write(publisher.topic_name, msg, now_ns)
+            self._recorder.write(topic, data, now_ns)
 
-    def _check_recorder(self) -> None:
+    def _check_recorder(self, *, publish: bool) -> None:
         """Raise the recorder's status; log its first error once. Publishing goes on."""
         recorder = self._recorder
         if recorder is None:
@@ -450,17 +556,17 @@ class GearKinematicsNode(Node):
                   ('messages_dropped', str(stats.dropped)))
         error = recorder.error
         if error is None:
-            self._set_status(health.Status(health.RECORDER, health.OK,
-                                           f'recording to {recorder.directory}', values))
-            return
-        if not self._recorder_error_logged:
-            self._recorder_error_logged = True
-            self.get_logger().error(f'recording failed, publishing goes on: {error}')
-        self._set_status(health.Status(health.RECORDER, health.ERROR, error, values))
-
-    def _on_diagnostic_tick(self) -> None:
-        self._check_recorder()
-        self._publish_diagnostics()
+            status = health.Status(health.RECORDER, health.OK,
+                                   f'recording to {recorder.directory}', values)
+        else:
+            if not self._recorder_error_logged:
+                self._recorder_error_logged = True
+                self.get_logger().error(f'recording failed, publishing goes on: {error}')
+            status = health.Status(health.RECORDER, health.ERROR, error, values)
+        if publish:
+            self._set_status(status)
+        else:
+            self._statuses[health.RECORDER] = status
 
     def close(self) -> None:
         """Finish the recording, if any: summary, indexes and metadata.yaml."""
@@ -468,11 +574,99 @@ class GearKinematicsNode(Node):
             self._recorder.close()
 
 
+class InputLoop:
+    """The subscribe-mode spin loop: input samples taken in batches, the rest to an executor.
+
+    One wait set holds the input subscription and every other subscription, timer, service
+    and client of the node. When it wakes, the loop takes every input sample waiting (rclpy's
+    ``take_message``, as :func:`rclpy.wait_for_message` does) and hands them to
+    :meth:`GearKinematicsNode.take_inputs`, which solves them (or the newest); anything else
+    that is ready is run by ``executor.spin_once(timeout_sec=0)``, once per ready entity.
+    This skips the executor's per-message cost (it rebuilds its wait set and a task for every
+    callback) on the per-sample path, and keeps timers and parameter services on the
+    executor.
+
+    Parameters
+    ----------
+    node : GearKinematicsNode
+        Made with ``take_input_in_loop=True`` (no executor takes its input).
+    executor : rclpy executor
+        The node's executor, for everything but the input.
+    """
+
+    def __init__(self, node: GearKinematicsNode, executor: SingleThreadedExecutor) -> None:
+        if node.input_subscription is None:
+            raise ValueError('InputLoop needs a node in subscribe mode')
+        self._node = node
+        self._executor = executor
+        self._input = node.input_subscription
+        self._context = node.context
+        self._wait_set: Any = None
+        self._capacity: tuple[int, ...] = ()
+
+    def _wait(self, timeout_ns: int) -> tuple[bool, int]:
+        """Wait; return whether input is ready and how many other entities are."""
+        node = self._node
+        subscriptions = [s for s in node.subscriptions if s is not self._input]
+        timers = list(node.timers)
+        services = list(node.services)
+        clients = list(node.clients)
+        guards = list(node.guards)
+        capacity = (len(subscriptions) + 1, len(guards), len(timers), len(clients),
+                    len(services))
+        if capacity != self._capacity:  # e.g. use_sim_time set later adds /clock
+            self._wait_set = _rclpy.WaitSet(*capacity, 0, self._context.handle)
+            self._capacity = capacity
+        wait_set = self._wait_set
+        wait_set.clear_entities()
+        input_handle = self._input.handle
+        wait_set.add_subscription(input_handle)
+        for subscription in subscriptions:
+            wait_set.add_subscription(subscription.handle)
+        for timer in timers:
+            wait_set.add_timer(timer.handle)
+        for service in services:
+            wait_set.add_service(service.handle)
+        for client in clients:
+            wait_set.add_client(client.handle)
+        for guard in guards:
+            wait_set.add_guard_condition(guard.handle)
+        wait_set.wait(timeout_ns)
+        ready = wait_set.get_ready_entities('subscription')
+        input_ready = input_handle.pointer in ready
+        others = (len(ready) - input_ready + len(wait_set.get_ready_entities('timer'))
+                  + len(wait_set.get_ready_entities('service'))
+                  + len(wait_set.get_ready_entities('client'))
+                  + len(wait_set.get_ready_entities('guard_condition')))
+        return input_ready, others
+
+    def spin(self, stop: Callable[[], bool], timeout_s: float = SPIN_PERIOD_S) -> None:
+        """Run until ``stop()`` is true or the context is shut down."""
+        handle = self._input.handle
+        take = handle.take_message
+        msg_type = self._input.msg_type
+        timeout_ns = int(timeout_s * 1e9)
+        while not stop() and self._context.ok():
+            input_ready, others = self._wait(timeout_ns)
+            if input_ready:
+                entry_ns = time.perf_counter_ns()
+                batch = []
+                while True:
+                    taken = take(msg_type, True)
+                    if taken is None:
+                        break
+                    batch.append(taken[0])
+                if batch:
+                    self._node.take_inputs(batch, entry_ns)
+            for _ in range(others):
+                self._executor.spin_once(timeout_sec=0.0)
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT or SIGTERM; returns the process exit code.
 
-    The signals only set a flag: the executor finishes the callback in hand, so no publish
-    ever meets a context that a signal has already shut down.
+    The signals only set a flag: the loop finishes the sample in hand, so no publish ever
+    meets a context that a signal has already shut down.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
@@ -480,23 +674,30 @@ def main(args: list[str] | None = None) -> int:
         signal.signal(signum, lambda *_: stop.set())
     logger = rclpy.logging.get_logger(NODE_NAME)
     try:
-        node = GearKinematicsNode()
+        node = GearKinematicsNode(take_input_in_loop=True)
     except (GearKinematicsError, ParameterException) as exc:
         logger.fatal(f'cannot start: {exc}')
-        rclpy.try_shutdown()
+        try_shutdown()
         return 2
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+        if node.input_subscription is not None:
+            InputLoop(node, executor).spin(stop.is_set)
+        else:
+            while not stop.is_set():
+                executor.spin_once(timeout_sec=SPIN_PERIOD_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        median = node.callback_path_median_us()
+        if median is not None:
+            node.get_logger().info(f'callback path median {median:.1f} us (median of the '
+                                   f'{DIAGNOSTIC_PERIOD_S:g} s windows)')
         node.close()
         executor.shutdown()
         node.destroy_node()
-        rclpy.try_shutdown()
+        try_shutdown()
     return 0
 
 
