@@ -240,14 +240,20 @@ def table_from_series(source: str, geometry: Geometry, joints: TopicSeries,
         values = {
             'x': columns['xy'][rows, 2 * j] * MM_PER_M,
             'y': columns['xy'][rows, 2 * j + 1] * MM_PER_M,
-            'v': np.hypot(columns['vxy'][rows, 2 * j], columns['vxy'][rows, 2 * j + 1]) * MM_PER_M,
-            'a': np.hypot(columns['axy'][rows, 2 * j], columns['axy'][rows, 2 * j + 1]) * MM_PER_M,
+            'v': _magnitude(columns['vxy'][rows], j) * MM_PER_M,
+            'a': _magnitude(columns['axy'][rows], j) * MM_PER_M,
         }
         for q in QUANTITIES:
             finite = np.isfinite(values[q])
             if np.any(finite):
                 series[(name, q)] = ReferenceSeries(np.asarray(values[q], dtype=float), finite)
     return ReferenceTable(source, np.asarray(t_s, dtype=float), series)
+
+
+def _magnitude(xy: FloatArray, joint: int) -> FloatArray:
+    """|(x, y)| of one joint's columns, by math.hypot (correctly rounded) on each row."""
+    return np.array([math.hypot(x, y) for x, y in xy[:, 2 * joint:2 * joint + 2].tolist()],
+                    dtype=float)
 
 
 def read_reference(path: str | os.PathLike[str], geometry: Geometry) -> ReferenceTable:
