@@ -23,6 +23,13 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
+  <!-- The bag reader decompresses MCAP chunks itself (pip's mcap installs both too). -->
+  <exec_depend>python3-zstandard</exec_depend>
+  <exec_depend>python3-lz4</exec_depend>
+  <!-- rosbags serializes message objects for the recorder and decodes the payloads the
+       offline reader cannot read in bulk: a run-time dependency. It has no rosdep key yet;
+       install it with pip (pinned in requirements.txt) until one exists. -->
+  <exec_depend>python3-rosbags</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
