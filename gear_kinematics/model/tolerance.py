@@ -223,8 +223,9 @@ def evaluate(geometry: Geometry, values: Mapping[str, npt.ArrayLike], stations: 
         stretch_margin_mm=g + h - state.d2_mm[:, 0],
         fold_margin_mm=rng.d2_min_mm - diff,
         mu_H_max_deg=mu_max, mu_H_min_deg=mu_min,
-        H_x_mm_at_up=state.position[_H_ROW, 0, :, stations - 1],
-        F_y_mm_at_up=state.position[_F_ROW, 1, :, stations - 1],
+        # Copies, not views: a view would keep the block's whole state alive.
+        H_x_mm_at_up=state.position[_H_ROW, 0, :, stations - 1].copy(),
+        F_y_mm_at_up=state.position[_F_ROW, 1, :, stations - 1].copy(),
     )
 
 

@@ -289,3 +289,22 @@ def test_d_hi_boundary_is_eq36() -> None:
     h = np.array([184.996, 192.15])
     c = math.cos(math.radians(35.0))
     assert np.allclose(reach_for_angle_mm(g, h, 145.0) ** 2, g * g + h * h + 2 * g * h * c)
+
+
+def test_the_analysis_streams_over_blocks() -> None:
+    """Memory: the full state of 2 x 10^6 geometry-stations (1.2 GB) never sits in memory.
+
+    tracemalloc sees numpy's allocations; the peak stays within a few blocks' worth.
+    """
+    import tracemalloc
+    config = config_from_mapping(TOLERANCES_MAPPING)
+    samples, stations = 20_000, 100
+    full_state_bytes = samples * stations * (3 * 18 + 2 * 9 + 4) * 8
+    tracemalloc.start()
+    try:
+        tolerance_analysis(config.geometry, config.tolerances, samples=samples, seed=1,
+                           stations=stations)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < full_state_bytes / 8
