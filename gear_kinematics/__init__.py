@@ -7,12 +7,14 @@ below it: model (numpy) -> wire (CDR, SI) -> ros (rclpy) / bag (mcap) -> offline
 """
 
 from gear_kinematics.errors import AssemblyError, ConfigError, GearKinematicsError
-from gear_kinematics.model.config import load_geometry
+from gear_kinematics.model.config import load_config, load_geometry
 from gear_kinematics.model.geometry import Geometry
 from gear_kinematics.model.kinematics import assembles, d2_mm, Solution, solve, unwrap_deg
+from gear_kinematics.model.sensitivity import Sensitivity, sensitivity
 from gear_kinematics.model.topology import ANGLES, MOBILE_JOINTS
 
 __all__ = [
     'ANGLES', 'AssemblyError', 'ConfigError', 'GearKinematicsError', 'Geometry',
-    'MOBILE_JOINTS', 'Solution', 'assembles', 'd2_mm', 'load_geometry', 'solve', 'unwrap_deg',
+    'MOBILE_JOINTS', 'Sensitivity', 'Solution', 'assembles', 'd2_mm', 'load_config',
+    'load_geometry', 'sensitivity', 'solve', 'unwrap_deg',
 ]
