@@ -92,7 +92,7 @@ def run_sensitivity(args: argparse.Namespace) -> int:
         if args.json:
             print(json.dumps({'s_mm': sens.s_mm, 'quantities': sens.json_quantities()}))
         else:
-            print(format_sensitivity(f's = {args.s_mm:g} mm', None, sens))
+            print(format_sensitivity('at the given length', None, sens))
         wheel_down = sensitivity(geometry, geometry.s0_mm) if args.plot else None
     else:
         found = station_sensitivities(geometry)

@@ -381,8 +381,8 @@ def plot_tornado(bars: dict[str, float], path: Path, *, xlabel: str, title: str)
     return _save(fig, path)
 
 
-def _limit_line(ax: Any, values: np.ndarray, x: float, colour: str, style: str, label: str
-                ) -> None:
+def _limit_line(ax: Any, values: np.ndarray, x: float, colour: str, style: str, label: str,
+                unit: str = 'deg') -> None:
     """A vertical limit line; one far off the data's range is named in the legend only."""
     if values.size:
         lo, hi = float(values.min()), float(values.max())
@@ -390,7 +390,7 @@ def _limit_line(ax: Any, values: np.ndarray, x: float, colour: str, style: str, 
         if not lo - 3.0 * span <= x <= hi + 3.0 * span:
             distance = lo - x if x < lo else x - hi
             ax.plot([], [], color=colour, linestyle=style,
-                    label=f'{label}: off scale, {distance:.3g} from the nearest sample')
+                    label=f'{label}: off scale, {distance:.3g} {unit} from the nearest sample')
             return
     ax.axvline(x, color=colour, linestyle=style, linewidth=1.5, label=label)
 
