@@ -209,7 +209,7 @@ def qos_yaml(profiles: Sequence[OfferedQos]) -> str:
     return dump_yaml([profile.as_dict() for profile in profiles]).rstrip('\n')
 
 
-def parse_qos_yaml(text: str, *, where: str = 'offered_qos_profiles') -> tuple[OfferedQos, ...]:
+def parse_qos_yaml(text: str, *, where: str = QOS_KEY) -> tuple[OfferedQos, ...]:
     """Read ``offered_qos_profiles`` (a YAML string or list), keeping the recorded values."""
     try:
         items = yaml.safe_load(text) if isinstance(text, str) else text
@@ -319,7 +319,7 @@ def bag_metadata(files: Sequence[BagFile], topics: Sequence[BagTopic], *,
                 'name': t.name,
                 'type': t.type_name,
                 'serialization_format': MESSAGE_ENCODING,
-                'offered_qos_profiles': [q.as_dict() for q in t.offered_qos],
+                QOS_KEY: [q.as_dict() for q in t.offered_qos],
                 'type_description_hash': t.type_hash,
             },
             'message_count': t.message_count,

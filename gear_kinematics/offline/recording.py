@@ -29,7 +29,7 @@ from typing import Any, cast
 import numpy as np
 import numpy.typing as npt
 
-from gear_kinematics.bag.metadata import NS_PER_S
+from gear_kinematics.bag.metadata import MESSAGE_ENCODING, NS_PER_S
 from gear_kinematics.bag.reader import bag_files, FileRead, MessageBatch, read_file, RecordSink
 from gear_kinematics.errors import (
     AnalysisError,
@@ -252,9 +252,9 @@ class _Decoder(RecordSink):
             if type_name != TYPES[role]:
                 raise AnalysisError(f'{self.path}: topic {channel.topic} has type '
                                     f'{type_name or "(no schema)"}, expected {TYPES[role]}')
-            if channel.message_encoding != 'cdr':
+            if channel.message_encoding != MESSAGE_ENCODING:
                 raise AnalysisError(f'{self.path}: topic {channel.topic} is encoded as '
-                                    f'{channel.message_encoding!r}, expected cdr')
+                                    f'{channel.message_encoding!r}, expected {MESSAGE_ENCODING}')
         self.roles[channel_id] = role
         return role
 

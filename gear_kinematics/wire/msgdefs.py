@@ -183,18 +183,10 @@ def jazzy_typestore() -> Typestore:
 
 @functools.cache
 def type_hash(type_name: str) -> str:
-    """The RIHS01 type hash of a message type, as rosidl generated it.
+    """The RIHS01 type hash of ``type_name`` (``pkg/msg/Type``), as rosidl generated it.
 
-    Parameters
-    ----------
-    type_name : str
-        ``pkg/msg/Type``.
-
-    Returns
-    -------
-    str
-        ``'RIHS01_<64 hex digits>'``, read from the installed ``Type.json`` or, if there is
-        none, computed by rosbags from :func:`message_definition`.
+    ``'RIHS01_<64 hex digits>'``, read from the installed ``Type.json`` or, if there is none,
+    computed by rosbags from :func:`message_definition`.
     """
     package, name = split_type(type_name)
     full_name = f'{package}/msg/{name}'
