@@ -4,9 +4,13 @@ The node serializes each message once, here, publishes those bytes raw and hands
 to the recorder. Encoding is little-endian plain CDR (XCDR1, encapsulation ``00 01 00 00``),
 as rmw_fastrtps and rosbag2 write it; alignment counts from the first byte after the
 encapsulation header and padding bytes are zero, so the bytes equal rosbags'
-``serialize_cdr`` of the same message. ``rclpy.serialization.serialize_message`` is never used
-for what is published or recorded: the Jazzy wheels hand back the rmw's estimated size, with
-stray trailing bytes (a JointState with an empty ``effort`` came out 4 bytes too long).
+``serialize_cdr`` of the same message, then zero-padded to a multiple of 4 bytes: Fast DDS
+pads every payload so on its way to another process (a raw subscriber gets it padded, and
+rosbag2 records it so), and the node's bytes are the same on the wire and in its bag. Readers
+take up to 3 such bytes (rosbags, mcap_ros2, rclpy). ``rclpy.serialization.serialize_message``
+is never used for what is published or recorded: the Jazzy wheels hand back the rmw's
+estimated size, with stray trailing bytes (a JointState with an empty ``effort`` came out 4
+bytes too long, past any padding).
 
 Two speeds:
 
@@ -131,15 +135,20 @@ class CdrWriter:
         self.buffer += struct.pack(f'<{len(values)}d', *values)
         return at
 
+    def pad(self) -> None:
+        """Zero-pad the message to a multiple of 4 bytes (the end of a DDS payload)."""
+        self.buffer += bytes(-len(self.buffer) % 4)
+
     def getvalue(self) -> bytes:
-        """The message so far, as bytes."""
+        """The message, padded to a multiple of 4 bytes."""
+        self.pad()
         return bytes(self.buffer)
 
 
 # --- std_msgs/Float64 and std_msgs/String -----------------------------------------------
 
 def float64_cdr(value: float) -> bytes:
-    """std_msgs/msg/Float64 (12 bytes)."""
+    """std_msgs/msg/Float64 (12 bytes: no padding)."""
     return _FLOAT64_MSG.pack(CDR_LE, value)
 
 
@@ -188,6 +197,7 @@ class JointStateTemplate:
         self._position_at = writer.float64s([0.0] * n)
         self._velocity_at = writer.float64s([0.0] * n)
         writer.float64s([])
+        writer.pad()
         self._buffer = writer.buffer
         self._values = struct.Struct(f'<{n}d')
 
@@ -236,6 +246,7 @@ class JointTrajectoryTemplate:
         writer.u32(n)
         self._accelerations_at = writer.f64(*self._accelerations)
         writer.stamp()                                  # time_from_start
+        writer.pad()
         self._buffer = writer.buffer
         self._pack_transforms = struct.Struct(f'<{7 * n}d').pack_into
         self._pack_twists = struct.Struct(f'<{6 * n}d').pack_into
@@ -358,6 +369,7 @@ class MarkerArrayTemplate:
             writer.string('')                                       # mesh_file: filename,
             writer.u32(0)                                           # data
             writer.u8(0)                                            # embedded materials
+        writer.pad()
         self._buffer = writer.buffer
         self._packs = [struct.Struct(f'<{3 * spec.points}d').pack_into for spec in self.markers]
 

@@ -1,7 +1,8 @@
 """The node's CDR encoders against two independent serializers (issue 10, byte identity).
 
 Golden bytes: rosbags' ``serialize_cdr`` (the reference implementation, strict sizes) of the
-same message must equal the template's bytes exactly, padding included, for several values and
+same message, zero-padded to a multiple of 4 bytes as Fast DDS pads a payload, must equal
+the template's bytes exactly, padding included, for several values and
 for odd and even string lengths (frame_id '' to 'gear_base_2' shifts every later field's
 alignment). The bytes must also decode with rclpy's own ``deserialize_message`` (Fast CDR) to
 the values given. No ROS graph is needed.
@@ -33,7 +34,9 @@ def _header(stamp_ns: int, frame_id: str):
 
 
 def _rosbags(msg, type_name: str) -> bytes:
-    return bytes(STORE.serialize_cdr(msg, type_name))
+    """The CDR rosbags writes, zero-padded to a multiple of 4 bytes as a DDS payload is."""
+    data = bytes(STORE.serialize_cdr(msg, type_name))
+    return data + bytes(-len(data) % 4)
 
 
 def _values(seed: int, n: int) -> list[float]:
