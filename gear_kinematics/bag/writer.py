@@ -1,11 +1,12 @@
 """Record what the node publishes, and its input, as a rosbag2 MCAP bag (ROS 2 Jazzy).
 
-The caller's thread pays for one CDR serialization and an append to a bounded queue. A
-background thread chunks, compresses and writes; every ``flush_interval_s`` it closes the chunk
-and fsyncs, so a kill or a power loss loses at most about that much (``gear-kinematics recover``
-then rebuilds the index). Nothing here raises into the publishing path: a message that cannot
-be recorded is dropped and counted, and the first failure stays in :attr:`Recorder.error` as
-one line for the node's diagnostics. The bag layout itself is :mod:`gear_kinematics.bag.metadata`.
+The caller's thread pays for an append to a bounded queue (and, for a message object, its
+serialization). A background thread chunks, compresses and writes; every ``flush_interval_s``
+it closes the chunk and fsyncs, so a kill or a power loss loses at most about that much
+(``gear-kinematics recover`` then rebuilds the index). Nothing here raises into the publishing
+path: a message that cannot be recorded is dropped and counted, and the first failure stays
+in :attr:`Recorder.error` as one line for the node's diagnostics. The bag layout itself is
+:mod:`gear_kinematics.bag.metadata`.
 
 Raw CDR given to :meth:`Recorder.write` (bytes, bytearray or memoryview) is recorded unchanged:
 the caller owns its exact length (the node serializes each message once, for publishing and
