@@ -203,3 +203,60 @@ def test_a_station_where_the_linkage_cannot_assemble_raises() -> None:
     # 2 mm below s0, d2 grows by about 4.1 mm/mm past the 3.70 mm margin (Section 3.4).
     with pytest.raises(gk.AssemblyError, match='guiding dyad'):
         sensitivity(TABLE2, TABLE2.s0_mm - 2.0)
+
+
+def _geometry_of(values: dict[str, float]) -> gk.Geometry:
+    """A Geometry from parameter values (the inverse of parameter_values)."""
+    changes: dict[str, object] = {
+        f'{j}_mm': (values[f'{j}_x_mm'], values[f'{j}_y_mm']) for j in 'ACG'}
+    changes.update({p: v for p, v in values.items() if p[1:3] not in ('_x', '_y')})
+    return dataclasses.replace(TABLE2, **changes)
+
+
+def test_batched_constants_solve_each_row_as_its_own_geometry() -> None:
+    """One kernel pass over 6 geometries x 40 stations equals gk.solve of each geometry.
+
+    The rows' constants (block offsets of Eqs. 7-18, 24-27 included) come from
+    batch_constants, gk.solve's from the Geometry: the full state must agree.
+    """
+    from gear_kinematics.model.kinematics import solve_stations
+    from gear_kinematics.model.sensitivity import batch_constants
+    rng = np.random.default_rng(13)
+    nominal = parameter_values(TABLE2)
+    rows = [{p: v + rng.uniform(-0.3, 0.3) for p, v in nominal.items()} for _ in range(6)]
+    values = {p: np.array([[r[p]] for r in rows]) for p in PARAMETERS}
+    t = np.linspace(0.0, TABLE2.stroke_time_s, 40)
+    s = values['s0_mm'] + TABLE2.rate_mm_s * t
+    state = solve_stations(batch_constants(TABLE2, values), s, TABLE2.rate_mm_s, 0.0)
+    assert state.ok.all()
+    for i, row in enumerate(rows):
+        geometry = _geometry_of(row)
+        r = gk.solve(geometry, geometry.s_at(t), geometry.rate_mm_s)
+        assert np.allclose(state.position[:, :, i], r.position.data, rtol=0, atol=1e-9)
+        assert np.allclose(state.velocity[:, :, i], r.velocity.data, rtol=0, atol=1e-9)
+        assert np.allclose(state.acceleration[:, :, i], r.acceleration.data, rtol=0,
+                           atol=1e-8)
+        assert np.allclose(state.angle_deg[:, i], r.angle_deg.data, rtol=0, atol=1e-9)
+        assert np.allclose(state.mu_H_deg[i], r.mu_H_deg, rtol=0, atol=1e-9)
+    nominal_k = batch_constants(TABLE2, {p: np.array([v]) for p, v in nominal.items()})
+    for name, want in TABLE2.solver_constants._asdict().items():
+        got = getattr(nominal_k, name)
+        if name == 'offsets':
+            assert np.allclose(np.array(got)[..., 0], np.array(want), rtol=0, atol=1e-12)
+        else:
+            assert float(np.ravel(got)[0]) == pytest.approx(want, rel=1e-15, abs=1e-13), name
+
+
+def test_a_failing_row_is_masked_not_raised() -> None:
+    """solve_stations reports assembly failures in its mask; the other rows are intact."""
+    from gear_kinematics.model.kinematics import solve_stations
+    from gear_kinematics.model.sensitivity import batch_constants
+    nominal = parameter_values(TABLE2)
+    values = {p: np.array([[v], [v]]) for p, v in nominal.items()}
+    values['GH_mm'] = np.array([[nominal['GH_mm']], [nominal['GH_mm'] - 10.0]])   # past 3.70
+    s = TABLE2.s0_mm + TABLE2.rate_mm_s * np.linspace(0.0, 1.0, 5)[None, :] + 0 * values['s0_mm']
+    state = solve_stations(batch_constants(TABLE2, values), s)
+    assert state.ok[0].all()
+    assert not state.ok[1, 0]                     # at wheel-down the dyad cannot reach I
+    r = gk.solve(TABLE2, s[0])
+    assert np.allclose(state.position[:, :, 0], r.position.data, rtol=0, atol=1e-9)
