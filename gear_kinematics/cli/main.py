@@ -81,9 +81,9 @@ def format_dyad_report(report: DyadReport) -> str:
 
 
 def _cmd_dyad(args: argparse.Namespace) -> int:
-    if args.tolerance:
-        from gear_kinematics.cli.tolerance import run_dyad_tolerance
-        return run_dyad_tolerance(args)
+    from gear_kinematics.cli import tolerance
+    if tolerance.wants_tolerance(args):
+        return tolerance.run_dyad_tolerance(args)
     geometry = load_geometry(args.config)
     report = analyse_dyad(geometry, args.gamma_min)
     if args.plot:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 from typing import Any
 
@@ -177,7 +176,7 @@ def _tolerance_plots(report: ToleranceReport, geometry: Geometry, out: str) -> l
     paths = [
         plot_stretch_margin_histogram(
             o.stretch_margin_mm[ok], directory / 'tolerance_stretch_margin.png',
-            nominal_mm=float(nominal['stretch_margin_mm']['nominal'] or math.nan),
+            nominal_mm=float(nominal['stretch_margin_mm']['nominal'] or 0.0),
             samples=report.samples, failures=report.assembly_failures),
         plot_mu_h_extremes_histogram(
             o.mu_H_max_deg[ok], o.mu_H_min_deg[ok], directory / 'tolerance_mu_H_extremes.png',
@@ -226,9 +225,23 @@ def format_yield_sizing(sizing: YieldSizing, tolerances: Tolerances) -> str:
     ])
 
 
+_SIZING_FLAGS = {'yield_target': '--yield', 'samples': '--samples', 'seed': '--seed'}
+
+
+def wants_tolerance(args: argparse.Namespace) -> bool:
+    """Whether `dyad` sizes for a yield; its sizing flags without --tolerance are an error."""
+    given = [flag for dest, flag in _SIZING_FLAGS.items() if getattr(args, dest) is not None]
+    if given and not args.tolerance:
+        raise UsageError(f'dyad: {", ".join(given)}: only with --tolerance')
+    return bool(args.tolerance)
+
+
 def run_dyad_tolerance(args: argparse.Namespace) -> int:
     """Run ``gear-kinematics dyad --tolerance``: the dyad report and the pair for a yield."""
     from gear_kinematics.cli.main import format_dyad_report
+    yield_target = DEFAULT_YIELD if args.yield_target is None else args.yield_target
+    samples = DEFAULT_SIZING_SAMPLES if args.samples is None else args.samples
+    seed = 0 if args.seed is None else args.seed
     config, tolerances = _config_with_tolerances(args.config)
     geometry = config.geometry
     if args.gamma_min is not None:
@@ -236,8 +249,8 @@ def run_dyad_tolerance(args: argparse.Namespace) -> int:
         geometry = dataclasses.replace(geometry, gamma_min_deg=args.gamma_min)
     report = analyse_dyad(geometry)
     try:
-        sizing = size_dyad_for_yield(geometry, tolerances, args.yield_target,
-                                     samples=args.samples, seed=args.seed)
+        sizing = size_dyad_for_yield(geometry, tolerances, yield_target, samples=samples,
+                                     seed=seed)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if args.plot:
@@ -262,15 +275,15 @@ def add_dyad_tolerance_flags(dyad: argparse.ArgumentParser) -> None:
                       help='size the corrective pair (Eq. 38, g - h held) to meet the criterion '
                       'with a yield under the tolerances of the config (default config: the '
                       f'packaged {TOLERANCES_CONFIG_NAME})')
-    dyad.add_argument('--yield', dest='yield_target', metavar='Y', default=DEFAULT_YIELD,
+    dyad.add_argument('--yield', dest='yield_target', metavar='Y', default=None,
                       type=bounded(float, low=0.0, high=1.0, low_open=True, high_open=True,
                                    what='a probability'),
                       help=f'with --tolerance: the yield to reach (default {DEFAULT_YIELD})')
-    dyad.add_argument('--samples', metavar='N', default=DEFAULT_SIZING_SAMPLES,
+    dyad.add_argument('--samples', metavar='N', default=None,
                       type=bounded(int, low=2, what='a whole number'),
                       help='with --tolerance: Monte Carlo samples for sizing, and as many to '
                       f'check the yield (default {DEFAULT_SIZING_SAMPLES})')
-    dyad.add_argument('--seed', metavar='K', default=0,
+    dyad.add_argument('--seed', metavar='K', default=None,
                       type=bounded(int, low=0, what='a whole number'),
                       help='with --tolerance: random seed (default 0)')
 

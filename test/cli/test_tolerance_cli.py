@@ -142,7 +142,7 @@ def test_bad_tolerances_are_one_line_and_exit_2(tmp_path: Path, tolerances: dict
     ('tolerance', '--samples', '1'), ('tolerance', '--samples', 'many'),
     ('tolerance', '--stations', '1'), ('tolerance', '--seed', '-1'),
     ('dyad', '--tolerance', '--yield', '1'), ('dyad', '--tolerance', '--samples', '1'),
-    ('sensitivity', '--s-mm', '0'), ('sensitivity', '--s-mm', '300'),
+    ('sensitivity', '--s-mm', '0'), ('sensitivity', '--s-mm', '300'), ('dyad', '--yield', '0.9'),
 ])
 def test_bad_arguments_are_one_line_and_exit_2(args: tuple[str, ...]) -> None:
     """N < 2, a yield of 1, a length where the linkage cannot assemble (ABC open at 300 mm)."""
