@@ -4,17 +4,20 @@ What the node is doing, for a person watching the terminal: the mode, the input 
 or publish (generate) rate, s in mm, the gear position, mu_H, the dyad and input levels and
 the recording's message count::
 
-    gear_kinematics: generate | publish 100.0 Hz | s 512.345 mm | IN_TRANSIT | mu_H 71.2 deg
+    gear_kinematics: generate | publish 100.0 Hz | s 512.346 mm | IN_TRANSIT | mu_H 71.2 deg
     | dyad OK | input OK | recorded 2310 msgs
 
-(one line). The node hands over values as it computes them (:meth:`StatusLine.sample`,
-:meth:`StatusLine.set_status`), which only stores them; a daemon thread prints on a wall-clock
-period, so a paused sim clock or a silent input still shows, and printing never runs on the
-node's thread. Levels follow diagnostic_msgs: OK 0, WARN 1, ERROR 2, STALE 3.
+(one line). The node hands over what it has at hand per sample (:meth:`StatusLine.sample`
+only stores it) and the statuses it raises between samples (:meth:`StatusLine.set_status`:
+stale or rejected input, a dyad at a dead centre). A daemon thread prints on a wall-clock
+period and works the levels out there, so a paused sim clock or a silent input still shows,
+and neither formatting nor printing runs on the node's thread. Levels follow
+diagnostic_msgs: OK 0, WARN 1, ERROR 2, STALE 3.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 import threading
 import time
 from typing import NamedTuple, TextIO
@@ -26,7 +29,16 @@ PERIOD_S = 1.0
 
 class _Sample(NamedTuple):
     s_mm: float
+    d2_mm: float
     mu_H_deg: float
+    gear_position: str | None
+
+
+class _Raised(NamedTuple):
+    """A status raised between samples; it holds until the next sample."""
+
+    level: int
+    gear_position: str | None
 
 
 class StatusLine:
@@ -36,44 +48,49 @@ class StatusLine:
     ----------
     mode : str
         'generate' (the rate shown is the publish rate) or 'subscribe' (the input rate).
+    limits : health.Limits
+        The geometry's thresholds, to work out the dyad and input levels of a sample.
     stream : TextIO
         Where to print, normally ``sys.stdout`` when it is a terminal.
+    recorded : callable, optional
+        Returns the number of messages recorded so far (None: not recording). Called from
+        the printing thread.
     period_s : float
         Wall-clock seconds between lines.
     prefix : str
         Start of every line (the node's name).
     """
 
-    def __init__(self, *, mode: str, stream: TextIO, period_s: float = PERIOD_S,
+    def __init__(self, *, mode: str, limits: health.Limits, stream: TextIO,
+                 recorded: Callable[[], int] | None = None, period_s: float = PERIOD_S,
                  prefix: str = 'gear_kinematics') -> None:
         self.mode = mode
         self.prefix = prefix
+        self._limits = limits
         self._stream = stream
+        self._recorded = recorded
         self._period_s = period_s
         self._count = 0
         self._sample: _Sample | None = None
-        self._levels: dict[str, int] = {}
-        self._gear_position: str | None = None
-        self._recorded: str | None = None
+        self._raised: dict[str, _Raised] = {}
         self._last_count = 0
         self._last_time_s = time.monotonic()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name='status-line', daemon=True)
         self._thread.start()
 
-    def sample(self, s_mm: float, mu_H_deg: float) -> None:
-        """Note one solved sample (called once per sample by the node: only stores)."""
-        self._sample = _Sample(s_mm, mu_H_deg)
+    def sample(self, s_mm: float, d2_mm: float, mu_H_deg: float,
+               gear_position: str | None) -> None:
+        """Note one solved sample (once per sample, on the node's thread: only stores)."""
+        self._sample = _Sample(s_mm, d2_mm, mu_H_deg, gear_position)
         self._count += 1
+        if self._raised:
+            self._raised = {}
 
     def set_status(self, status: health.Status) -> None:
-        """Note a diagnostic status: its level, and the gear position or recorded count."""
-        self._levels[status.name] = status.level
-        values = dict(status.values)
-        if status.name == health.INPUT and health.GEAR_POSITION_KEY in values:
-            self._gear_position = values[health.GEAR_POSITION_KEY]
-        elif status.name == health.RECORDER and 'messages_written' in values:
-            self._recorded = values['messages_written']
+        """Note a status raised between samples (its level holds until the next sample)."""
+        position = dict(status.values).get(health.GEAR_POSITION_KEY)
+        self._raised = {**self._raised, status.name: _Raised(status.level, position)}
 
     def line(self, now_s: float | None = None) -> str:
         """The status line now (``now_s`` on the monotonic clock); resets the rate window."""
@@ -82,19 +99,28 @@ class StatusLine:
         elapsed = now - self._last_time_s
         rate_hz = (count - self._last_count) / elapsed if elapsed > 0.0 else 0.0
         self._last_count, self._last_time_s = count, now
-        sample = self._sample
+        sample, raised = self._sample, self._raised
+        levels: dict[str, int | None] = {health.DYAD: None, health.INPUT: None}
+        position = None
+        if sample is not None:
+            levels[health.DYAD] = health.dyad_level(self._limits, sample.d2_mm, sample.mu_H_deg)
+            levels[health.INPUT] = health.input_level(self._limits, sample.s_mm)
+            position = sample.gear_position
+        for name in levels:
+            if name in raised:
+                levels[name] = raised[name].level
+        if health.INPUT in raised and raised[health.INPUT].gear_position is not None:
+            position = raised[health.INPUT].gear_position
         what = 'publish' if self.mode == 'generate' else 'input'
-        parts = [f'{self.prefix}: {self.mode}', f'{what} {rate_hz:.1f} Hz']
-        if sample is None:
-            parts += ['s -- mm', self._gear_position or '--', 'mu_H -- deg']
-        else:
-            parts += [f's {sample.s_mm:.3f} mm', self._gear_position or '--',
-                      f'mu_H {sample.mu_H_deg:.1f} deg']
+        parts = [f'{self.prefix}: {self.mode}', f'{what} {rate_hz:.1f} Hz',
+                 's -- mm' if sample is None else f's {sample.s_mm:.3f} mm',
+                 position or '--',
+                 'mu_H -- deg' if sample is None else f'mu_H {sample.mu_H_deg:.1f} deg']
         for label, name in (('dyad', health.DYAD), ('input', health.INPUT)):
-            level = self._levels.get(name)
+            level = levels[name]
             parts.append(f'{label} {"--" if level is None else health.LEVEL_NAMES[level]}')
         parts.append('not recording' if self._recorded is None
-                     else f'recorded {self._recorded} msgs')
+                     else f'recorded {self._recorded()} msgs')
         return ' | '.join(parts)
 
     def _run(self) -> None:

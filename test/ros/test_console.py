@@ -48,19 +48,24 @@ class _Lines(io.StringIO):
         return n
 
 
+LIMITS = health.limits(GEOMETRY)
+
+
+def _status_line(**kwargs: Any) -> StatusLine:
+    return StatusLine(limits=LIMITS, stream=io.StringIO(), period_s=3600.0, **kwargs)
+
+
 def test_line_shows_every_field():
-    """Rate from the samples over the window; s, mu_H, gear position, levels and the count."""
-    status = StatusLine(mode='generate', stream=io.StringIO(), period_s=3600.0)
+    """Rate from the samples over the window; s, mu_H, gear position, levels and the count.
+
+    d2 = 300 mm is inside both dead centres of the Table 2 dyad (5.00 and 375.00 mm) and
+    mu_H = 71.25 deg inside the gamma_min band [35, 145] deg (Section 3.4): dyad OK.
+    """
+    status = _status_line(mode='generate', recorded=lambda: 1234)
     try:
         status.line(now_s=100.0)
         for _ in range(250):
-            status.sample(512.3456, 71.25)
-        g = GEOMETRY
-        status.set_status(health.input_status(g, 512.3456))
-        status.set_status(health.dyad_status(g, 300.0, 71.25))
-        status.set_status(health.Status(health.RECORDER, health.OK, 'recording',
-                                        (('path', '/x'), ('messages_written', '1234'),
-                                         ('messages_dropped', '0'))))
+            status.sample(512.3456, 300.0, 71.25, 'IN_TRANSIT')
         line = status.line(now_s=102.5)
     finally:
         status.close()
@@ -69,23 +74,45 @@ def test_line_shows_every_field():
     assert LINE.fullmatch(line)
 
 
-def test_line_before_any_sample_and_stale_input():
-    """Subscribe mode with no input yet: input rate 0, STALE, gear position FAULT."""
-    status = StatusLine(mode='subscribe', stream=io.StringIO(), period_s=3600.0)
+def test_levels_from_the_geometry():
+    """Levels worked out from the geometry's limits.
+
+    At wheel-down (s0 = 443.593 mm, t = 0) mu_H = 163.9 deg > 145: dyad WARN (Section 3.4);
+    beyond the stroke end the input is WARN; at the stretch dead centre the dyad is ERROR.
+    """
+    status = _status_line(mode='subscribe')
+    try:
+        status.sample(GEOMETRY.s0_mm, 371.30, 163.9, 'DOWN')
+        assert 'dyad WARN | input OK' in status.line()
+        status.sample(GEOMETRY.s_end_mm + 1.0, 300.0, 90.0, 'UP')
+        assert 'dyad OK | input WARN' in status.line()
+        status.sample(GEOMETRY.s0_mm, GEOMETRY.GH_mm + GEOMETRY.HI_mm, 179.9, 'DOWN')
+        assert 'dyad ERROR' in status.line()
+    finally:
+        status.close()
+
+
+def test_statuses_between_samples_hold_until_the_next_sample():
+    """Stale input: STALE and FAULT, input rate 0; the next valid sample clears them."""
+    status = _status_line(mode='subscribe')
     try:
         status.set_status(health.stale_input_status(GEOMETRY, None, 0.5))
         line = status.line()
+        assert line == ('gear_kinematics: subscribe | input 0.0 Hz | s -- mm | FAULT | '
+                        'mu_H -- deg | dyad -- | input STALE | not recording')
+        status.sample(500.0, 300.0, 90.0, 'IN_TRANSIT')
+        assert 'IN_TRANSIT | mu_H 90.0 deg | dyad OK | input OK' in status.line()
+        status.set_status(health.input_status(GEOMETRY, 500.0, rejected='bad'))
+        assert '| FAULT |' in status.line() and 'input ERROR' in status.line()
     finally:
         status.close()
-    assert line == ('gear_kinematics: subscribe | input 0.0 Hz | s -- mm | FAULT | mu_H -- deg '
-                    '| dyad -- | input STALE | not recording')
 
 
 def test_prints_on_its_own_thread_until_closed():
     """The thread writes whole lines to the stream; after close() it writes no more."""
     stream = _Lines()
-    status = StatusLine(mode='generate', stream=stream, period_s=0.01)
-    status.sample(443.593, 163.9)  # Section 3.4: mu_H at t = 0
+    status = StatusLine(mode='generate', limits=LIMITS, stream=stream, period_s=0.01)
+    status.sample(443.593, 371.30, 163.9, 'DOWN')  # Section 3.4: mu_H at t = 0
     assert stream.written.wait(DEADLINE_S)
     status.close()
     text = stream.getvalue()
