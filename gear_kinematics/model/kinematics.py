@@ -278,7 +278,8 @@ def _solve_arrays(k: SolverConstants, s: Any, sd: Any, sdd: Any,
     """
     n = s.shape[0]
     shape = s.shape
-    dtype = np.result_type(s, *(v for v in _array_constants(k)))
+    arrays = tuple(_array_constants(k))
+    dtype = np.result_type(s, *arrays)
     vectors = (np.empty((_N_JOINTS, 2, *shape), dtype), np.empty((_N_JOINTS, 2, *shape), dtype),
                np.empty((_N_JOINTS, 2, *shape), dtype))
     angle = np.empty((_N_ANGLES, *shape), dtype)
@@ -286,7 +287,7 @@ def _solve_arrays(k: SolverConstants, s: Any, sd: Any, sdd: Any,
     scalars = np.empty((4, *shape), dtype)                      # d2, d2_rate, mu_h, mu_b
     ops_type = _ComplexStepOps if np.issubdtype(dtype, np.complexfloating) else _ArrayOps
     rows = max(1, _CHUNK // max(1, math.prod(shape[1:])))
-    per_row = any(True for _ in _array_constants(k))
+    per_row = bool(arrays)
     try:
         for i in range(0, n, rows):
             w = slice(i, i + rows)
@@ -329,12 +330,12 @@ def _window(k: SolverConstants, w: slice, n: int) -> SolverConstants:
 
 def _offset_columns(k: SolverConstants, ndim: int) -> tuple[Any, Any]:
     """The block offsets as two (8, ...) arrays broadcasting against stations of ``ndim``."""
-    ox = np.array(np.broadcast_arrays(*(o[0] for o in k.offsets)))
-    oy = np.array(np.broadcast_arrays(*(o[1] for o in k.offsets)))
-    if ox.ndim == 1:                                   # one geometry: the same for every station
-        ox = ox.reshape(-1, *(1,) * ndim)
-        oy = oy.reshape(-1, *(1,) * ndim)
-    return ox, oy
+    if not isinstance(k.offsets[0][0], np.ndarray):    # one geometry: the same for every station
+        shape = (-1, *(1,) * ndim)
+        return (np.array([o[0] for o in k.offsets]).reshape(shape),
+                np.array([o[1] for o in k.offsets]).reshape(shape))
+    return (np.array(np.broadcast_arrays(*(o[0] for o in k.offsets))),
+            np.array(np.broadcast_arrays(*(o[1] for o in k.offsets))))
 
 
 def _atan2_complex_step(y: Any, x: Any) -> Any:
