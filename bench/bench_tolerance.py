@@ -28,6 +28,7 @@ from gear_kinematics.model.tolerance import tolerance_analysis
 N_GEOMETRIES = 10 ** 5
 M_STATIONS = 200
 ROUNDS = 3
+NAIVE_PER_SIDE = 3
 TARGET_RATIO = 3.0
 # Floats of full state per station: 3 x (9 joints x 2) vectors, 2 x 9 angles, 4 scalars.
 STATE_FLOATS = 3 * 18 + 2 * 9 + 4
@@ -51,8 +52,10 @@ def main() -> int:
     tol_s: list[float] = []
     rss_before = _peak_rss_mb()
     report = None
+    # A tolerance round is ~40 naive sweeps long, so the naive sweep runs several times on
+    # each side of every round: load that comes and goes then weighs on both alike.
     for i in range(ROUNDS):
-        for name in (('naive', 'tol') if i % 2 == 0 else ('tol', 'naive')):
+        for name in ('naive',) * NAIVE_PER_SIDE + ('tol',) + ('naive',) * NAIVE_PER_SIDE:
             gc.collect()
             start = time.perf_counter()
             if name == 'naive':
