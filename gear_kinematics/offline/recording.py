@@ -84,11 +84,22 @@ COLUMNS: dict[str, dict[str, _Column]] = {
     TOPIC_JOINTS: {**_STAMP, **{name: _Column(2 * len(MOBILE_JOINTS), '<f8', math.nan)
                                 for name in _JOINT_VECTORS}},
 }
+#: The joints columns only compare needs (velocities and accelerations): read on request.
+MOTION_COLUMNS = ('vxy', 'axy')
+_Columns = Mapping[str, Mapping[str, _Column]]
 # (column, index in it) -> (byte offset, dtype): what a bulk read of a template extracts.
 _Plan = list[tuple[tuple[str, int], int, str]]
 
 
-def _plan(topic: str, layout: CdrLayout) -> _Plan:
+def _columns(motion: bool) -> _Columns:
+    """The columns to decode: :data:`COLUMNS`, without the joints' motion unless asked."""
+    if motion:
+        return COLUMNS
+    joints = {k: v for k, v in COLUMNS[TOPIC_JOINTS].items() if k not in MOTION_COLUMNS}
+    return {**COLUMNS, TOPIC_JOINTS: joints}
+
+
+def _plan(topic: str, layout: CdrLayout, columns: _Columns) -> _Plan:
     """Where a template's payloads hold the values of the topic's columns."""
     f = layout.fields
     plan: _Plan = []
@@ -117,6 +128,8 @@ def _plan(topic: str, layout: CdrLayout) -> _Plan:
                 continue
             j = MOBILE_JOINTS.index(name)
             for column, (vectors, leaf) in _JOINT_VECTORS.items():
+                if column not in columns[topic]:
+                    continue
                 x = f.get(('points', 0, vectors, i, leaf, 'x'))
                 y = f.get(('points', 0, vectors, i, leaf, 'y'))
                 if x is not None and y is not None:
@@ -125,12 +138,12 @@ def _plan(topic: str, layout: CdrLayout) -> _Plan:
     return plan
 
 
-def _row_from_message(topic: str, msg: Any) -> dict[str, list[Any]]:
+def _row_from_message(topic: str, msg: Any, columns: _Columns) -> dict[str, list[Any]]:
     """The columns of one message decoded by rosbags (the generic path)."""
     if topic == TOPIC_LENGTH:
         return {'data': [float(msg.data)]}
     row: dict[str, list[Any]] = {name: [col.fill] * col.width
-                                 for name, col in COLUMNS[topic].items()}
+                                 for name, col in columns[topic].items()}
     row['sec'] = [int(msg.header.stamp.sec)]
     row['nanosec'] = [int(msg.header.stamp.nanosec)]
     if topic == TOPIC_JOINT_STATES:
@@ -147,6 +160,8 @@ def _row_from_message(topic: str, msg: Any) -> dict[str, list[Any]]:
             continue
         j = MOBILE_JOINTS.index(name)
         for column, (vectors, leaf) in _JOINT_VECTORS.items():
+            if column not in row:
+                continue
             items = getattr(point, vectors)
             if i < len(items):
                 vector = getattr(items[i], leaf)
@@ -192,9 +207,10 @@ class DecodeStats:
 class _Decoder(RecordSink):
     """Sorts the messages of one file by channel and decodes the analysed topics."""
 
-    def __init__(self, path: Path, wanted: Collection[str]) -> None:
+    def __init__(self, path: Path, wanted: Collection[str], columns: _Columns) -> None:
         self.path = path
         self.wanted = wanted
+        self.columns = columns
         self.schemas: dict[int, Any] = {}
         self.channels: dict[int, Any] = {}
         self.roles: dict[int, str | None] = {}
@@ -297,7 +313,7 @@ class _Decoder(RecordSink):
             return None
         try:
             layout = cdr_layout(self.store(channel_id).fielddefs, TYPES[role], payload)
-            plan = _plan(role, layout)
+            plan = _plan(role, layout, self.columns)
         except (IrregularPayloadError, KeyError):
             return None
         values: list[tuple[Hashable, int, str]] = list(plan)
@@ -309,7 +325,7 @@ class _Decoder(RecordSink):
                 start: npt.NDArray[np.intp], size: int, log_time: IntArray) -> None:
         """Decode payloads of one size on one channel: in bulk where a template fits."""
         out = {name: np.full((start.size, col.width), col.fill, dtype=col.dtype)
-               for name, col in COLUMNS[role].items()}
+               for name, col in self.columns[role].items()}
         todo = np.arange(start.size)
         for template in self.templates.get((channel_id, size), []):
             todo = self._bulk(template, buf, start, todo, out, channel_id, raw, size, log_time,
@@ -333,7 +349,7 @@ class _Decoder(RecordSink):
         for r in generic:
             a = int(start[r])
             msg = self.decode_one(channel_id, raw[a:a + size], int(log_time[r]))
-            for name, values in _row_from_message(role, msg).items():
+            for name, values in _row_from_message(role, msg, self.columns).items():
                 out[name][r] = values
         self.generic += len(generic)
         self.data[role].add(log_time, out)
@@ -354,7 +370,7 @@ class _Decoder(RecordSink):
         for r in sorted({int(rows[0]), int(rows[-1])})[:_VERIFY_PER_BATCH]:
             a = int(start[r])
             msg = self.decode_one(channel_id, raw[a:a + size], int(log_time[r]))
-            for name, expected in _row_from_message(role, msg).items():
+            for name, expected in _row_from_message(role, msg, self.columns).items():
                 got = out[name][r]
                 if not np.array_equal(got, np.asarray(expected, dtype=got.dtype),
                                       equal_nan=True):
@@ -377,7 +393,8 @@ class TopicSeries:
     order (NaN where a message lacks a joint) and ``s_dot`` (N, 1), the velocity of
     actuator_ab in m/s; for ``mechanism/joints`` ``sec``, ``nanosec`` and ``xy``, ``vxy``,
     ``axy`` (N, 18): the position (m), linear velocity (m/s) and linear acceleration (m/s^2),
-    x then y, of each joint of :data:`~gear_kinematics.model.topology.MOBILE_JOINTS`.
+    x then y, of each joint of :data:`~gear_kinematics.model.topology.MOBILE_JOINTS`
+    (``vxy`` and ``axy`` only when read with ``motion``).
     """
 
     topic: str
@@ -421,8 +438,8 @@ class Recording:
     decoding: DecodeStats
 
 
-def read_recording(path: str | os.PathLike[str],
-                   topics: Collection[str] = tuple(TYPES)) -> Recording:
+def read_recording(path: str | os.PathLike[str], topics: Collection[str] = tuple(TYPES), *,
+                   motion: bool = False) -> Recording:
     """Read and decode a recording (see the module docstring for how).
 
     Parameters
@@ -431,6 +448,9 @@ def read_recording(path: str | os.PathLike[str],
         A rosbag2 directory, its ``metadata.yaml``, or an ``.mcap`` file.
     topics : collection of str
         The topics to decode, of :data:`TYPES` (default all); the others are only counted.
+    motion : bool
+        Also decode the velocities and accelerations of ``mechanism/joints``
+        (:data:`MOTION_COLUMNS`); off, their columns are absent and reading is faster.
 
     Raises
     ------
@@ -441,10 +461,11 @@ def read_recording(path: str | os.PathLike[str],
         another type or cannot be decoded.
     """
     wanted = frozenset(topics)
+    columns = _columns(motion)
     reads: list[FileRead] = []
     decoders: list[_Decoder] = []
     for file in bag_files(path):
-        read, decoder = read_file(file, _decoder_factory(file, wanted))
+        read, decoder = read_file(file, _decoder_factory(file, wanted, columns))
         reads.append(read)
         decoders.append(decoder)
     counts: dict[str, int] = {}
@@ -457,7 +478,7 @@ def read_recording(path: str | os.PathLike[str],
     if not starts:
         why = '' if all(r.complete for r in reads) else ' (no complete record)'
         raise AnalysisError(f'{path}: the recording holds no message{why}')
-    series = {topic: _concatenate(topic, [d.data[topic] for d in decoders])
+    series = {topic: _concatenate([d.data[topic] for d in decoders], columns[topic])
               for topic in COLUMNS}
     diagnostics: list[DiagnosticSample] = []
     for decoder in decoders:
@@ -474,8 +495,9 @@ def read_recording(path: str | os.PathLike[str],
                      series[TOPIC_JOINTS], tuple(diagnostics), stats)
 
 
-def _decoder_factory(path: Path, wanted: Collection[str]) -> Callable[[], _Decoder]:
-    return lambda: _Decoder(path, wanted)
+def _decoder_factory(path: Path, wanted: Collection[str], columns: _Columns
+                     ) -> Callable[[], _Decoder]:
+    return lambda: _Decoder(path, wanted, columns)
 
 
 def _level(value: Any) -> int:
@@ -484,12 +506,13 @@ def _level(value: Any) -> int:
     return int(value)
 
 
-def _concatenate(topic: str, parts: Sequence[_TopicData]) -> TopicSeries | None:
+def _concatenate(parts: Sequence[_TopicData], columns: Mapping[str, _Column]
+                 ) -> TopicSeries | None:
     log_times = [t for p in parts for t in p.log_time]
     if not log_times:
         return None
     log_time = np.concatenate(log_times)
     order = np.argsort(log_time, kind='stable')
-    columns = {name: np.concatenate([v for p in parts for v in p.columns[name]])[order]
-               for name in COLUMNS[topic]}
-    return TopicSeries(topic, log_time[order], columns)
+    decoded = {name: np.concatenate([v for p in parts for v in p.columns[name]])[order]
+               for name in columns}
+    return TopicSeries(parts[0].topic, log_time[order], decoded)

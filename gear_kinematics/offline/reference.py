@@ -179,7 +179,8 @@ def read_reference_bag(path: str | os.PathLike[str], geometry: Geometry) -> Refe
         When the recording cannot be read or decoded.
     """
     source = Path(path)
-    recording = read_recording(source, topics=(TOPIC_LENGTH, TOPIC_JOINT_STATES, TOPIC_JOINTS))
+    recording = read_recording(source, topics=(TOPIC_LENGTH, TOPIC_JOINT_STATES, TOPIC_JOINTS),
+                               motion=True)
     joints = recording.joints
     if joints is None:
         raise ReferenceDataError(f'{source}: no message on {TOPIC_JOINTS}')
