@@ -43,15 +43,24 @@ def joint_state_msg(log_ns: int, positions: list[float], velocities: list[float]
                           effort=np.array([], dtype=float))
 
 
-def joints_msg(log_ns: int, positions_m: list[list[float]]) -> Any:
-    """The node's mechanism/joints: one point, a transform per mobile joint (m)."""
+def joints_msg(log_ns: int, positions_m: list[list[float]],
+               velocities_m_s: list[list[float]] | None = None,
+               accelerations_m_s2: list[list[float]] | None = None) -> Any:
+    """The node's mechanism/joints: one point, a transform (m) per mobile joint.
+
+    Each joint's linear velocity (m/s) and acceleration (m/s^2) are zero unless given.
+    """
+    def twists(vectors: list[list[float]] | None) -> list[Any]:
+        rows = vectors if vectors is not None else [[0.0, 0.0]] * len(positions_m)
+        return [T['geometry_msgs/msg/Twist'](linear=vector(*v), angular=vector())
+                for v in rows]
+
     transforms = [T['geometry_msgs/msg/Transform'](
         translation=vector(*p), rotation=T['geometry_msgs/msg/Quaternion'](
             x=0.0, y=0.0, z=0.0, w=1.0)) for p in positions_m]
-    twists = [T['geometry_msgs/msg/Twist'](linear=vector(), angular=vector())
-              for _ in positions_m]
     point = T['trajectory_msgs/msg/MultiDOFJointTrajectoryPoint'](
-        transforms=transforms, velocities=twists, accelerations=list(twists),
+        transforms=transforms, velocities=twists(velocities_m_s),
+        accelerations=twists(accelerations_m_s2),
         time_from_start=T['builtin_interfaces/msg/Duration'](sec=0, nanosec=0))
     return T[JOINTS](header=header(log_ns), joint_names=list(MOBILE_JOINTS), points=[point])
 

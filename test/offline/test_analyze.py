@@ -121,7 +121,8 @@ def node_messages(samples: list[Sample], *, lengths: bool = True, joint_states: 
             out.append(('joint_states', JOINT_STATE, ns, joint_state_msg(
                 ns, state.joint_position, state.joint_velocity)))
         if joints:
-            out.append(('mechanism/joints', JOINTS, ns, joints_msg(ns, state.position_m)))
+            out.append(('mechanism/joints', JOINTS, ns, joints_msg(
+                ns, state.position_m, state.velocity_m_s, state.acceleration_m_s2)))
         if not extras:
             continue
         if i % 10 == 0:
@@ -555,6 +556,15 @@ def test_bulk_decoding_matches_a_full_decode_with_irregular_messages(tmp_path: P
                                                                 tr.translation.y)]
                    for _, m in joints])
     assert np.array_equal(recording.joints.columns['xy'], xy)
+    # The joints' motion only on request (compare's), read alike in bulk and one by one.
+    assert 'vxy' not in recording.joints.columns
+    motion = read_recording(path, motion=True).joints
+    assert motion is not None and np.array_equal(motion.columns['xy'], xy)
+    for column, vectors in (('vxy', 'velocities'), ('axy', 'accelerations')):
+        expected = np.array([[c for v in getattr(m.points[0], vectors)
+                              for c in (v.linear.x, v.linear.y)] for _, m in joints])
+        assert np.any(expected != 0.0)
+        assert np.array_equal(motion.columns[column], expected), column
 
 
 def struct_be(value: float) -> bytes:
