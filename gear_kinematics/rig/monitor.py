@@ -104,9 +104,9 @@ class Monitor:
         """Samples received so far on ``topic``."""
         return len(self.streams[topic])
 
-    def decoded(self, topic: str) -> list[Decoded]:
-        """Every sample received on ``topic``, deserialised, in order of arrival."""
+    def decoded(self, topic: str, start: int = 0) -> list[Decoded]:
+        """The samples received on ``topic`` from the ``start``-th on, deserialised, in order."""
         from rclpy.serialization import deserialize_message
         msg_type = self.types[topic]
         return [Decoded(r, deserialize_message(r.data, msg_type))
-                for r in list(self.streams[topic])]
+                for r in self.streams[topic][start:]]

@@ -36,6 +36,7 @@ from gear_kinematics.rig.mock_actuator import MockActuator, plan_samples, Sample
 from gear_kinematics.rig.monitor import Decoded, Monitor
 from gear_kinematics.ros import diagnostics as health
 from gear_kinematics.wire import topics
+from gear_kinematics.wire.si import M_PER_MM
 
 NODE_PREFIX = 'gear_kinematics: '
 FAULT = health.FAULT
@@ -43,6 +44,8 @@ DEFAULT_MAX_LATENCY_MS = 20.0
 LATENCY_METHOD = ('from the publish of each actuator/length sample (its own thread) to the '
                   "middleware's received_timestamp of its joint_states answer, system clock")
 START_TIMEOUT_S = 60.0       # node start-up and discovery, generous for a slow machine
+PRIME_STEP_M = 1e-6          # priming lengths: s0 less k um, wheel-down, never a plan length
+PRIME_RESEND_S = 1.0         # a priming sample unanswered this long is sent again
 ANSWER_PATIENCE_S = 10.0     # after the last sample: give up when no answer came for this long
 STOP_TIMEOUT_S = 60.0        # SIGINT to exit, the recording finished
 STALE_MARGIN_S = 0.5         # after a gap ends, how long its STALE may take to arrive
@@ -107,7 +110,8 @@ class _Run:
 
     plan: SamplePlan
     sent_ns: list[int]             # system clock at the publish of each sample, ns
-    answers: list[Decoded]         # joint_states
+    primes_m: list[float]          # the priming lengths sent before the plan
+    answers: list[Decoded]         # joint_states to the plan's samples (primes left out)
     cartesian: list[Decoded]       # mechanism/joints
     positions: list[Decoded]       # gear/position
     diagnostics: list[Decoded]
@@ -160,13 +164,13 @@ def run_rig(options: RigOptions) -> RigReport:
         'rig-' + datetime.datetime.now().strftime('%Y%m%d-%H%M%S'))
     report = RigReport(options={**options.__dict__, 'duration_s': duration_s,
                                 'record': str(record_dir)})
-    run = _run(options, plan, record_dir)
+    run = _run(options, plan, geometry.s0_mm * M_PER_MM, record_dir)
     _judge(report, geometry, law, options, run, record_dir)
     return report
 
 
-def _run(options: RigOptions, plan: SamplePlan, record_dir: Path) -> _Run:
-    """Start the node, send the plan, collect the answers, stop the node."""
+def _run(options: RigOptions, plan: SamplePlan, s0_m: float, record_dir: Path) -> _Run:
+    """Start the node, prime it, send the plan, collect the answers, stop the node."""
     import rclpy
     from rclpy.context import Context
     from rclpy.node import Node
@@ -191,11 +195,14 @@ def _run(options: RigOptions, plan: SamplePlan, record_dir: Path) -> _Run:
     log = tempfile.TemporaryFile()
     node = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
     monitor.start()
+    primes: list[float] = []
+    answers = _Answers(monitor, primes)
     try:
         _wait_until_connected(monitor, publisher, node, log)
+        _prime(answers, primes, publisher, s0_m, node, log)
         actuator.start()
         actuator.join()
-        _wait_for_answers(monitor, len(plan.samples), node)
+        _wait_for_answers(monitor, answers, len(plan.samples), node)
     finally:
         if node.poll() is None:
             node.send_signal(signal.SIGINT)
@@ -208,7 +215,8 @@ def _run(options: RigOptions, plan: SamplePlan, record_dir: Path) -> _Run:
         rig.destroy_node()  # type: ignore[no-untyped-call]
         try_shutdown(context=context)
     log.seek(0)
-    return _Run(plan, list(actuator.sent_ns), monitor.decoded(topics.JOINT_STATES),
+    answers.update()
+    return _Run(plan, list(actuator.sent_ns), primes, answers.to_plan,
                 monitor.decoded(topics.JOINTS), monitor.decoded(topics.GEAR_POSITION),
                 monitor.decoded(topics.DIAGNOSTICS), list(actuator.lag_s), node_code,
                 log.read().decode(errors='replace'))
@@ -235,13 +243,59 @@ def _wait_until_connected(monitor: Monitor, publisher: Any, node: subprocess.Pop
         time.sleep(0.02)
 
 
-def _wait_for_answers(monitor: Monitor, expected: int, node: subprocess.Popen[bytes]) -> None:
-    """Until every sample has its two answers, or none came for :data:`ANSWER_PATIENCE_S`."""
+class _Answers:
+    """The joint_states received so far, decoded as they come, priming answers set apart."""
+
+    def __init__(self, monitor: Monitor, primes_m: list[float]) -> None:
+        self._monitor = monitor
+        self._primes_m = primes_m
+        self.to_primes: list[Decoded] = []
+        self.to_plan: list[Decoded] = []
+
+    def update(self) -> None:
+        """Decode what arrived since the last call."""
+        seen = len(self.to_primes) + len(self.to_plan)
+        for d in self._monitor.decoded(topics.JOINT_STATES, start=seen):
+            s_m = d.msg.position[0]
+            primed = any(abs(s_m - p) <= 1e-12 for p in self._primes_m)
+            (self.to_primes if primed else self.to_plan).append(d)
+
+
+def _prime(answers: _Answers, primes_m: list[float], publisher: Any, s0_m: float,
+           node: subprocess.Popen[bytes], log: Any) -> None:
+    """Send priming lengths at wheel-down until the node answers one.
+
+    The answer shows the path works both ways (the first samples can precede the match), and
+    the node's first-sample costs are paid before the timed run. Each priming length is new,
+    so that its answer is told from the plan's.
+    """
+    from std_msgs.msg import Float64
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while not answers.to_primes:
+        primes_m.append(s0_m - (len(primes_m) + 1) * PRIME_STEP_M)
+        publisher.publish(Float64(data=primes_m[-1]))
+        resend_at = time.monotonic() + PRIME_RESEND_S
+        while not answers.to_primes and time.monotonic() < resend_at:
+            if node.poll() is not None or time.monotonic() > deadline:
+                log.seek(0)
+                raise RigError('the node did not answer: '
+                               + log.read().decode(errors='replace').strip()[-500:])
+            time.sleep(0.02)
+            answers.update()
+
+
+def _wait_for_answers(monitor: Monitor, answers: _Answers, expected: int,
+                      node: subprocess.Popen[bytes]) -> None:
+    """Until every sample has its answers, or none came for :data:`ANSWER_PATIENCE_S`."""
     def progress() -> tuple[int, int]:
-        return monitor.count(topics.JOINT_STATES), monitor.count(topics.JOINTS)
+        answers.update()
+        return len(answers.to_plan), monitor.count(topics.JOINTS)
+
+    def done(now: tuple[int, int]) -> bool:
+        return now[0] >= expected and now[1] >= now[0] + len(answers.to_primes)
 
     last, last_change = progress(), time.monotonic()
-    while min(last) < expected and node.poll() is None:
+    while not done(last) and node.poll() is None:
         time.sleep(0.02)
         now = progress()
         if now != last:
@@ -323,7 +377,8 @@ def _judge(report: RigReport, geometry: Geometry, law: StrokeLaw, options: RigOp
     report.stats.update(samples_sent=len(samples), joint_states=len(run.answers),
                         dropouts=len(run.plan.dropouts_s), input_gaps=len(gaps),
                         gear_positions=[d.msg.data for d in run.positions])
-    _judge_recording(report, geometry, len(samples), record_dir)
+    report.stats['priming_samples'] = len(run.primes_m)
+    _judge_recording(report, geometry, len(samples) + len(run.primes_m), record_dir)
 
 
 def _judge_latency(report: RigReport, options: RigOptions, run: _Run) -> None:
