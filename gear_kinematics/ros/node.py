@@ -348,10 +348,9 @@ class GearKinematicsNode(Node):
                 recorder.write(self._input_topic, data, now_ns)
         window = self._window
         window.received += len(batch)
-        if len(batch) > MAX_BATCH_SOLVED:
+        behind = len(batch) > MAX_BATCH_SOLVED
+        if behind:
             batch = batch[-1:]
-            if self._published_levels.get(health.OVERRUN) != health.WARN:
-                self._set_status(self._overrun_status(reset=False))  # now, not at the tick
         paths = window.paths_ns
         for i, data in enumerate(batch):
             window.processed += 1
@@ -362,6 +361,8 @@ class GearKinematicsNode(Node):
             window.busy_ns += took_ns
             if len(paths) < MAX_PATH_SAMPLES:
                 paths.append(took_ns)
+        if behind and self._published_levels.get(health.OVERRUN) != health.WARN:
+            self._set_status(self._overrun_status(reset=False))  # now, not at the next tick
 
     def _take_one(self, data: bytes, now_ns: int) -> None:
         try:
@@ -651,7 +652,7 @@ class InputLoop:
             if input_ready:
                 entry_ns = time.perf_counter_ns()
                 batch = []
-                while True:
+                while len(batch) < qos.INPUT_DEPTH:  # bounded, should input outrun taking
                     taken = take(msg_type, True)
                     if taken is None:
                         break

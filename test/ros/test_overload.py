@@ -1,0 +1,106 @@
+"""Overload: input faster than the node can solve (issue 10, point 4).
+
+A child process publishes actuator/length as fast as it can (far past what the node can
+solve on any machine, since publishing costs a fraction of a solve), the node in its own
+process. Judged by content, not by time:
+
+- /diagnostics says so: ``Input overrun`` turns WARN, with the received rate above the
+  processed one and skipped samples counted; it returns to OK once the input slows down;
+- the lag stays bounded, in samples: when the node answers sample i (its stamp), the sender
+  had sent only a few samples more (found from the sender's own checkpoints on the same
+  system clock): the median and the 75th percentile of that lag are a tenth and a quarter
+  of the input queue's depth, where a node that solved every sample would sit at that depth
+  (its lag grows until DDS drops the oldest);
+- the newest sample wins: the last sample sent is answered.
+"""
+
+from __future__ import annotations
+
+import bisect
+import json
+from pathlib import Path
+import subprocess
+import sys
+
+from diagnostic_msgs.msg import DiagnosticArray
+from ros_harness import node_process, probe, statuses
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from gear_kinematics.ros.qos import INPUT_DEPTH
+
+OVERRUN = 'gear_kinematics: Input overrun'
+WARN, OK = 1, 0
+S0_M, STEP_M = 0.45, 1e-7          # as flood_child.py sends them
+FLOOD = Path(__file__).with_name('flood_child.py')
+
+
+def _sent_by(checkpoints: list[list[int]], time_ns: int) -> float:
+    """How many samples the sender had sent by ``time_ns`` (interpolated checkpoints)."""
+    times = [t for _, t in checkpoints]
+    k = bisect.bisect_right(times, time_ns)
+    if k == 0:
+        return 0.0
+    if k == len(times):
+        return float(checkpoints[-1][0])
+    (i0, t0), (i1, t1) = checkpoints[k - 1], checkpoints[k]
+    return i0 + (i1 - i0) * (time_ns - t0) / max(t1 - t0, 1)
+
+
+def test_overload_bounded_lag_and_overrun_diagnostic(tmp_path):
+    """Past capacity: WARN Input overrun with rates, a lag of a few samples, newest answered."""
+    with probe() as p, node_process(tmp_path, {'mode': 'subscribe',
+                                               'input_timeout_s': 5.0}) as node:
+        answers: list[tuple[int, int]] = []       # (sample index, node stamp ns)
+
+        def on_state(msg: JointState) -> None:
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            answers.append((round((msg.position[0] - S0_M) / STEP_M), stamp))
+
+        p.node.create_subscription(JointState, 'joint_states', on_state, 100_000)
+        diags = p.subscribe(DiagnosticArray, '/diagnostics', depth=1000)
+        assert p.spin_until(lambda: p.node.count_publishers('joint_states') > 0, 30.0), \
+            node.output()
+        report_path = tmp_path / 'flood.json'
+        flood = subprocess.Popen([sys.executable, str(FLOOD), '3.0', str(report_path)])
+        try:
+            assert p.spin_until(lambda: flood.poll() is not None, 120.0)
+        finally:
+            if flood.poll() is None:
+                flood.kill()
+                flood.wait()
+        assert flood.returncode == 0
+        report = json.loads(report_path.read_text())
+        last = report['sent'] - 1
+        assert p.spin_until(lambda: any(i == last for i, _ in answers), 30.0), \
+            (last, answers[-3:])
+        assert p.spin_until(lambda: any(statuses(a).get(OVERRUN, (None,))[0] == WARN
+                                        for _, a in diags), 30.0), node.output()
+        warned_at = len(diags)
+        # A slow input again: the overrun clears (a tick with nothing skipped).
+        pub = p.node.create_publisher(Float64, 'actuator/length', 100)
+        for k in range(400):
+            pub.publish(Float64(data=S0_M - 0.001 - k * 1e-7))  # indices < 0: not the flood
+            p.spin_for(0.01)
+            if any(statuses(a).get(OVERRUN, (None,))[0] == OK for _, a in diags[warned_at:]):
+                break
+        assert any(statuses(a).get(OVERRUN, (None,))[0] == OK for _, a in diags[warned_at:])
+        assert node.alive()
+    warn = next(statuses(a)[OVERRUN] for _, a in diags
+                if statuses(a).get(OVERRUN, (None,))[0] == WARN)
+    level, message, values = warn
+    assert 'overrun' in message and 'skipped' in message
+    assert int(values['skipped']) > 0
+    assert float(values['received_hz']) > float(values['processed_hz']) > 0.0
+    assert 0.0 < float(values['duty_cycle']) <= 1.0 + 1e-9
+    # Lag in samples when each answer was made: a few batches, not the input queue.
+    answered = [(i, t) for i, t in answers if 0 <= i <= last]
+    assert len(answered) < 0.9 * report['sent']           # it was past capacity: some skipped
+    lags = [_sent_by(report['checkpoints'], t) - i for i, t in answered]
+    tail = lags[len(lags) // 2:]
+    q = sorted(tail)
+    print(f'answered {len(answered)} of {report["sent"]}, lag p50 {q[len(q) // 2]:.0f} '
+          f'p75 {q[int(0.75 * len(q))]:.0f} p90 {q[int(0.9 * len(q))]:.0f} samples')
+    # A node that solved every sample would sit at the input queue's depth, or beyond.
+    assert q[len(q) // 2] <= INPUT_DEPTH / 10, q[len(q) // 2]
+    assert q[int(0.75 * len(q))] <= INPUT_DEPTH / 4, q[int(0.75 * len(q))]
