@@ -25,7 +25,7 @@ from collections.abc import Callable, Sequence
 import logging
 import math
 import threading
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import foxglove
 from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
@@ -51,6 +51,7 @@ from foxglove.websocket import Capability, ChannelView, Client, ServerListener, 
 from gear_kinematics.errors import GearKinematicsError
 from gear_kinematics.model.geometry import Geometry
 from gear_kinematics.model.topology import FIXED_JOINTS, LinkGroup, LINKS, MOBILE_JOINTS
+from gear_kinematics.wire import msgdefs
 from gear_kinematics.wire.si import M_PER_MM, StateSI
 
 SCENE_TOPIC = '/mechanism/scene'
@@ -122,6 +123,55 @@ class LiveTopic(NamedTuple):
     type_name: str
     schema_text: str
     latched: bool = False
+
+    @classmethod
+    def of_type(cls, topic: str, type_name: str, *, latched: bool = False) -> LiveTopic:
+        """The LiveTopic of an installed message type, its definition as the recorder's."""
+        return cls(topic, type_name, msgdefs.message_definition(type_name), latched)
+
+
+class Logger(Protocol):
+    """What :func:`sdk_log_to` needs of a logger (an rclpy logger has it)."""
+
+    def warning(self, message: str) -> object:
+        """Log at WARN."""
+
+    def info(self, message: str) -> object:
+        """Log at INFO."""
+
+    def debug(self, message: str) -> object:
+        """Log at DEBUG."""
+
+
+def sdk_log_to(logger: Logger) -> Callable[[int, str], None]:
+    """A ``log`` for :class:`LiveView` writing to ``logger``, one step down in level.
+
+    The SDK's ERROR is about a client (one that went away without closing, say), not about
+    the node: it becomes a warning, its WARNING an info, the rest debug.
+    """
+    def log(level: int, text: str) -> None:
+        if level >= logging.ERROR:
+            logger.warning(text)
+        elif level >= logging.WARNING:
+            logger.info(text)
+        else:
+            logger.debug(text)
+    return log
+
+
+def port_from_parameter(value: object) -> int | None:
+    """The port of a ``foxglove_port`` parameter value; None for 0 or empty (off).
+
+    Raises
+    ------
+    ValueError
+        For anything but an integer 0-65535 or an empty string.
+    """
+    if value is None or value == '' or value == 0:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 < value <= 65535:
+        raise ValueError(f'expected a TCP port 1-65535, or 0 or empty for off, got {value!r}')
+    return value
 
 
 class _ForwardSdkLog(logging.Handler):

@@ -503,6 +503,8 @@ def test_killing_the_client_leaves_the_node_running(tmp_path):
     port = _free_port()
     with probe() as p, node_process(tmp_path, {'foxglove_port': port, 'loop': True}) as node:
         js = p.subscribe(JointState, 'joint_states')
+        # The server listens before the node's first sample: wait for that, then connect.
+        assert p.spin_until(lambda: len(js) > 0, DEADLINE_S), node.output()
         with js_client(tmp_path, f'ws://127.0.0.1:{port}') as client:
             assert _wait_for(lambda: len(client.messages('/joint_states')) >= 10,
                              step=lambda: p.spin_for(0.05)), client.stderr() + node.output()
