@@ -105,8 +105,8 @@ class RigReport:
 
 
 @dataclass
-class _Run:
-    """What one run left behind for the judge."""
+class RigRun:
+    """What one run left behind for the judge: the plan, what was sent and what came back."""
 
     plan: SamplePlan
     sent_ns: list[int]             # system clock at the publish of each sample, ns
@@ -169,7 +169,7 @@ def run_rig(options: RigOptions) -> RigReport:
     return report
 
 
-def _run(options: RigOptions, plan: SamplePlan, s0_m: float, record_dir: Path) -> _Run:
+def _run(options: RigOptions, plan: SamplePlan, s0_m: float, record_dir: Path) -> RigRun:
     """Start the node, prime it, send the plan, collect the answers, stop the node."""
     import rclpy
     from rclpy.context import Context
@@ -216,7 +216,7 @@ def _run(options: RigOptions, plan: SamplePlan, s0_m: float, record_dir: Path) -
         try_shutdown(context=context)
     log.seek(0)
     answers.update()
-    return _Run(plan, list(actuator.sent_ns), primes, answers.to_plan,
+    return RigRun(plan, list(actuator.sent_ns), primes, answers.to_plan,
                 monitor.decoded(topics.JOINTS), monitor.decoded(topics.GEAR_POSITION),
                 monitor.decoded(topics.DIAGNOSTICS), list(actuator.lag_s), node_code,
                 log.read().decode(errors='replace'))
@@ -310,7 +310,7 @@ def _levels(msg: Any) -> dict[str, int]:
 
 
 def _judge(report: RigReport, geometry: Geometry, law: StrokeLaw, options: RigOptions,
-           run: _Run, record_dir: Path) -> None:
+           run: RigRun, record_dir: Path) -> None:
     checks = report.checks
     samples = run.plan.samples
 
@@ -346,7 +346,7 @@ def _judge(report: RigReport, geometry: Geometry, law: StrokeLaw, options: RigOp
                         f'{len(samples)} samples sent, {len(run.answers)} answered, '
                         f'{matched} matching in order'))
 
-    _judge_latency(report, options, run)
+    judge_latency(report, options, run)
 
     # Diagnostics: WARN near wheel-down (mu_H > 180 - gamma_min), STALE in long input gaps.
     diagnostics = [(d.received.received_ns, _levels(d.msg)) for d in run.diagnostics]
@@ -381,8 +381,14 @@ def _judge(report: RigReport, geometry: Geometry, law: StrokeLaw, options: RigOp
     _judge_recording(report, geometry, len(samples) + len(run.primes_m), record_dir)
 
 
-def _judge_latency(report: RigReport, options: RigOptions, run: _Run) -> None:
-    """Latency per sample from the middleware's stamps; its p99 against the bound."""
+def judge_latency(report: RigReport, options: RigOptions, run: RigRun) -> None:
+    """Add the latency check and its figures to ``report``.
+
+    Per sample: the middleware's ``received_timestamp`` of its joint_states answer less the
+    system clock at its publish (:attr:`RigRun.sent_ns`), in ms. The check is its p99
+    (nearest rank) against ``options.max_latency_ms``; the stats carry p50, p99, max and the
+    bound, with the node's part and the monitor's own dispatch delay beside them.
+    """
     bound = options.max_latency_ms
     pairs = [(sent, answer) for sample, sent, answer
              in zip(run.plan.samples, run.sent_ns, run.answers, strict=False)

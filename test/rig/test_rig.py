@@ -2,6 +2,11 @@
 
 Each run starts the real node process over Fast DDS on a private domain. To keep the suite
 short the stroke runs at 4x the Table 2 rate (2 s instead of 8 s, same stroke length).
+
+No test here depends on the machine's speed (issue 8): the passing runs give the latency
+check a bound of a minute, which only a node that stopped answering can miss (latency is a
+benchmark's business, bench/bench_node.py), and the failing run a bound of 1 ns, which no
+answer over DDS can meet. The latency method itself is checked on made-up stamps.
 """
 
 from __future__ import annotations
@@ -10,8 +15,15 @@ import json
 from pathlib import Path
 import subprocess
 import sys
+from types import SimpleNamespace
 
 import pytest
+
+from gear_kinematics.model.actuator import StrokeLaw
+from gear_kinematics.model.config import load_geometry
+from gear_kinematics.rig import runner
+from gear_kinematics.rig.mock_actuator import plan_samples
+from gear_kinematics.rig.monitor import Decoded, Received
 
 FAST = """\
 fixed_joints_mm: {A: [616.5, -54.0], C: [200.0, -426.5], G: [286.5, -41.5]}
@@ -22,6 +34,8 @@ actuator: {s0_mm: 443.593, rate_mm_s: 84.3, stroke_time_s: 2.0}
 dyad: {gamma_min_deg: 35.0}
 """
 FULL_CYCLE = ['DOWN', 'IN_TRANSIT', 'UP', 'IN_TRANSIT', 'DOWN']
+UNMISSABLE_MS = '60000'     # a latency bound only a node that stopped answering misses
+IMPOSSIBLE_MS = '1e-6'      # 1 ns: no answer over DDS is that fast
 
 
 def _rig(tmp_path: Path, *args: str) -> tuple[int, dict, str]:
@@ -30,7 +44,7 @@ def _rig(tmp_path: Path, *args: str) -> tuple[int, dict, str]:
     result = subprocess.run(
         [sys.executable, '-m', 'gear_kinematics.cli', 'rig', '--config', str(config),
          '--hold-s', '0.6', '--record', str(tmp_path / 'bag'), '--json', *args],
-        capture_output=True, text=True, timeout=120)
+        capture_output=True, text=True, timeout=300)
     report = json.loads(result.stdout) if result.stdout.strip() else {}
     return result.returncode, report, result.stderr
 
@@ -39,15 +53,27 @@ def _checks(report: dict) -> dict[str, dict]:
     return {c['name']: c for c in report['checks']}
 
 
+def _assert_latency_reported(report: dict, bound_ms: float) -> None:
+    """The JSON report carries the measured p50, p99, max and the bound used."""
+    stats = report['stats']
+    assert stats['latency_bound_p99_ms'] == bound_ms
+    assert 0.0 < stats['latency_p50_ms'] <= stats['latency_p99_ms'] <= stats['latency_max_ms']
+    assert stats['latency_samples'] == stats['samples_sent']
+    assert 'received_timestamp' in stats['latency_method']
+    assert f'p99 <= {bound_ms:g} ms' in _checks(report)['latency']['detail']
+
+
 def test_rig_passes_with_noise(tmp_path):
     """With LVDT noise the rig passes every check and sees the full indication cycle."""
-    code, report, err = _rig(tmp_path, '--noise-mm', '0.05', '--seed', '1')
+    code, report, err = _rig(tmp_path, '--noise-mm', '0.05', '--seed', '1',
+                             '--max-latency-ms', UNMISSABLE_MS)
     assert code == 0, (report, err)
     assert report['passed'] and report['stats']['full_cycle_seen']
     checks = _checks(report)
     assert set(checks) >= {'indication_sequence', 'all_finite', 'every_sample_answered',
                            'latency', 'dyad_warn_near_wheel_down', 'stale_during_dropouts',
                            'recording_analyzed'}
+    _assert_latency_reported(report, float(UNMISSABLE_MS))
     assert [p for p in report['stats']['gear_positions'] if p != 'FAULT'][:5] == FULL_CYCLE
     analysis = report['analysis']
     assert analysis['dyad_warn_s'] > 0.0       # wheel-down: mu_H 163.9 > 145 deg
@@ -58,7 +84,7 @@ def test_rig_passes_with_noise(tmp_path):
 def test_rig_passes_with_dropouts(tmp_path):
     """With dropouts longer than input_timeout_s the input goes STALE and the rig passes."""
     code, report, err = _rig(tmp_path, '--noise-mm', '0.02', '--dropout', '0.01',
-                             '--seed', '3')
+                             '--seed', '3', '--max-latency-ms', UNMISSABLE_MS)
     assert code == 0, (report, err)
     assert report['stats']['dropouts'] >= 1
     stale = _checks(report)['stale_during_dropouts']
@@ -68,16 +94,74 @@ def test_rig_passes_with_dropouts(tmp_path):
 
 
 def test_rig_fails_when_a_check_fails(tmp_path):
-    """An unmeetable latency bound fails the latency check and the rig exits 1."""
-    code, report, _ = _rig(tmp_path, '--max-latency-ms', '0.001', '--duration', '1.5')
+    """An impossible latency bound fails the latency check, and the rig exits 1."""
+    code, report, _ = _rig(tmp_path, '--max-latency-ms', IMPOSSIBLE_MS, '--duration', '1.5')
     assert code == 1
     assert not report['passed']
-    assert not _checks(report)['latency']['passed']
+    checks = _checks(report)
+    assert not checks['latency']['passed']
+    assert checks['every_sample_answered']['passed']     # only the bound failed
+    _assert_latency_reported(report, float(IMPOSSIBLE_MS))
 
 
 def test_rig_bad_option_is_one_line(tmp_path):
     """A bad option: one line, exit 2."""
     result = subprocess.run([sys.executable, '-m', 'gear_kinematics.cli', 'rig',
-                             '--dropout', '1.5'], capture_output=True, text=True, timeout=30)
+                             '--dropout', '1.5'], capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert len(result.stderr.strip().splitlines()) == 1 and '--dropout' in result.stderr
+
+
+def _answer(s_m: float, source_ns: int, received_ns: int, dispatched_ns: int) -> Decoded:
+    msg = SimpleNamespace(position=[s_m], velocity=[0.0])
+    return Decoded(Received(source_ns, received_ns, dispatched_ns, b''), msg)
+
+
+def test_latency_runs_from_publish_to_middleware_receipt():
+    """The latency is receipt (middleware stamp) minus publish, not the monitor's dispatch.
+
+    Made-up stamps: sample i is published at i ms; the node writes its answer 0.2 ms later
+    and the middleware receives it at 0.5 ms (10.5 ms for the last sample); the monitor's
+    callback runs 300 ms after that, which must not show in any figure.
+    """
+    law = StrokeLaw(load_geometry(), 0.1, loop=True)
+    plan = plan_samples(law, duration_s=0.99, rate_hz=100.0, noise_mm=0.0, dropout=0.0,
+                        dropout_s=0.8, seed=0)
+    assert len(plan.samples) == 100
+    sent_ns = [1_000_000 * i for i in range(100)]
+    delay_ns = [500_000] * 99 + [10_500_000]
+    answers = [_answer(s.s_m, t + 200_000, t + d, t + d + 300_000_000)
+               for s, t, d in zip(plan.samples, sent_ns, delay_ns, strict=True)]
+    run = runner.RigRun(plan, sent_ns, [], answers, [], [], [], [0.0] * 100, 0, '')
+    report = runner.RigReport(options={})
+    runner.judge_latency(report, runner.RigOptions(max_latency_ms=1.0), run)
+    stats = report.stats
+    assert stats['latency_p50_ms'] == pytest.approx(0.5)
+    assert stats['latency_p99_ms'] == pytest.approx(0.5)     # nearest rank 98 of 0..99
+    assert stats['latency_max_ms'] == pytest.approx(10.5)
+    assert stats['node_publish_p99_ms'] == pytest.approx(0.2)
+    assert stats['monitor_dispatch_p99_ms'] == pytest.approx(300.0)
+    assert report.checks[-1].name == 'latency' and report.checks[-1].passed
+
+
+def test_sample_plan_is_drawn_from_the_seed():
+    """The plan (noise, dropouts) depends on the seed only, never on the machine's speed."""
+    law = StrokeLaw(load_geometry(), 1.0, loop=True)
+    kwargs = dict(duration_s=4.0, rate_hz=100.0, noise_mm=0.05, dropout=0.01, dropout_s=0.8)
+    first = plan_samples(law, seed=3, **kwargs)
+    assert first == plan_samples(law, seed=3, **kwargs)
+    assert first != plan_samples(law, seed=4, **kwargs)
+    assert first.dropouts_s
+    for a, b in first.dropouts_s:
+        assert b == pytest.approx(a + 0.8)
+        assert not [s for s in first.samples if a <= s.t_law_s < b]
+    kept = len(first.samples)
+    lost = sum(1 for i in range(401) if any(a <= i / 100 < b for a, b in first.dropouts_s))
+    assert kept + lost == 401                      # 4 s at 100 Hz, both ends included
+    quiet = plan_samples(law, duration_s=4.0, rate_hz=100.0, noise_mm=0.0, dropout=0.0,
+                         dropout_s=0.8, seed=None)
+    # Section 2.2: hold at s0 for 1 s, then s0 + rate (t - 1 s).
+    g = load_geometry()
+    for sample in quiet.samples:
+        expected_mm = g.s0_mm + g.rate_mm_s * max(0.0, sample.t_law_s - 1.0)
+        assert sample.s_m * 1e3 == pytest.approx(expected_mm, abs=1e-9)
