@@ -25,6 +25,7 @@ from collections.abc import Callable, Sequence
 import logging
 import math
 import threading
+import time
 from typing import NamedTuple, Protocol
 
 import foxglove
@@ -59,6 +60,8 @@ TRANSFORMS_TOPIC = '/mechanism/transforms'
 DYAD_TOPIC = '/mechanism/dyad'
 SERVER_NAME = 'gear_kinematics'
 SDK_LOGGER = 'foxglove'
+#: The SDK's log reaches the node's at most once per this period (see _ForwardSdkLog).
+SDK_LOG_PERIOD_S = 1.0
 #: The scene and the transforms are decimated to 10 Hz of the node's clock, as the markers.
 SCENE_PERIOD_S = 0.1
 #: The dyad numbers and the server's clock are sent at most at 100 Hz of the node's clock: a
@@ -175,14 +178,30 @@ def port_from_parameter(value: object) -> int | None:
 
 
 class _ForwardSdkLog(logging.Handler):
-    """Hands the SDK's log records (Python logging, logger 'foxglove') to the node's log."""
+    """Hands the SDK's log records (Python logging, logger 'foxglove') to the node's log.
+
+    At most one record per :data:`SDK_LOG_PERIOD_S`: a client that dies with a full queue
+    makes the SDK log one failed send per queued message, which must not flood the node's
+    log. The next record forwarded says how many were left out.
+    """
 
     def __init__(self, sink: Callable[[int, str], None]) -> None:
         super().__init__()
         self._sink = sink
+        self._last_s: float | None = None
+        self._suppressed = 0
 
     def emit(self, record: logging.LogRecord) -> None:
-        self._sink(record.levelno, f'live view: {record.getMessage()}')
+        now = time.monotonic()
+        if self._last_s is not None and now - self._last_s < SDK_LOG_PERIOD_S:
+            self._suppressed += 1
+            return
+        self._last_s = now
+        text = f'live view: {record.getMessage()}'
+        if self._suppressed:
+            text += f' ({self._suppressed} more messages of the SDK left out)'
+            self._suppressed = 0
+        self._sink(record.levelno, text)
 
 
 class _Subscriptions(ServerListener):

@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 import contextlib
 import json
+import logging
 from pathlib import Path
 import shutil
 import signal
@@ -39,6 +40,8 @@ from gear_kinematics.ros.live import (
     LiveView,
     LiveViewError,
     SCENE_TOPIC,
+    SDK_LOG_PERIOD_S,
+    SDK_LOGGER,
     TRANSFORMS_TOPIC,
 )
 from gear_kinematics.wire.msgdefs import message_definition
@@ -339,6 +342,31 @@ def test_sdk_messages_go_to_the_given_log(tmp_path):
     level, text = records[0]
     assert text.startswith('live view: ') and '127.0.0.1' in text
     assert level >= 30  # logging.WARNING: what Python would have printed to stderr
+
+
+def test_sdk_log_is_throttled():
+    """A burst of SDK messages reaches the log at most once a second.
+
+    (A client that dies with a full queue makes the SDK log one failed send per queued
+    message.) The next line forwarded counts what was left out.
+    """
+    records: list[tuple[int, str]] = []
+    live = LiveView(host='127.0.0.1', port=0, topics=_live_topics(), frame_id='gear_base',
+                    geometry=GEOMETRY, log=lambda level, text: records.append((level, text)))
+    sdk = logging.getLogger(SDK_LOGGER)
+    try:
+        start = time.monotonic()
+        sent = 0
+        while len(records) < 2 and time.monotonic() - start < DEADLINE_S:
+            sdk.error('Error sending message to client 127.0.0.1:1: Broken pipe')
+            sent += 1
+        elapsed = time.monotonic() - start
+    finally:
+        live.close()
+    assert len(records) == 2 and sent > 2
+    assert len(records) <= 1 + elapsed / SDK_LOG_PERIOD_S
+    assert records[1][1].endswith(f'({sent - 2} more messages of the SDK left out)')
+    assert not sdk.handlers and sdk.propagate  # closed: the SDK's logger as it was
 
 
 def test_only_the_sdk_subprotocol_is_accepted(view, tmp_path):
