@@ -1,13 +1,23 @@
-"""Latency of the live node at 1 kHz, against a bare rclpy relay measured in the same run.
+"""Latency, capacity and CPU of the live node, against a bare rclpy relay in the same run.
 
-A driver publishes actuator/length at a fixed rate from a thread and receives joint_states in
-the same process, so both ends of every latency use one monotonic clock. The node (subscribe
-mode) and the relay (bench/relay.py) run in their own processes and namespaces, one at a time
-and interleaved over several rounds, so that they share the machine's noise.
+A driver publishes actuator/length at a fixed rate from a thread (pre-serialized Float64) and
+takes joint_states raw in a WaitSet loop in the same process, so both ends of every latency
+use one monotonic clock and the driver stays cheap at high rates. The node (subscribe mode,
+recording off and on) and the relay (bench/relay.py: SingleThreadedExecutor, JointState built
+from Python objects) run in their own processes and namespaces, one at a time and interleaved,
+so that they share the machine's noise. Each process's CPU time (all its threads, from
+/proc/<pid>/task/*/schedstat) over the round gives its CPU per input sample; the node's own
+callback-path median (input taken to last publish) comes from its ``Input overrun``
+diagnostic.
 
-    .venv/bin/python bench/bench_node.py [--rate HZ] [--seconds S] [--rounds N] [--record]
+    .venv/bin/python bench/bench_node.py [--rate HZ] [--seconds S] [--rounds N]
+    .venv/bin/python bench/bench_node.py --capacity [--seconds S] [--max-rate HZ]
 
-Verdicts are ratios and percentiles from this one run, never a bare time.
+Default mode (1 kHz): every sample answered, node p50 <= 1.5 x relay p50, node CPU per sample
+<= the relay's, node callback path. ``--capacity`` steps the rate 250, 500, 1000, 2000, 4000
+Hz and upward (doubling) until no target keeps up, and reports for each target the highest
+rate with >= 99.9 % answered and p99 <= 10 ms, and the p99 at about twice that rate.
+Verdicts are ratios and percentiles from this one run; the calibration line comes first.
 """
 
 from __future__ import annotations
@@ -16,41 +26,84 @@ import argparse
 import os
 from pathlib import Path
 import random
+import shutil
 import signal
 import statistics
+import struct
 import subprocess
 import sys
 import tempfile
 import threading
 import time
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from calibration import calibration_line  # noqa: E402
+
+from gear_kinematics.wire.encode import float64_cdr  # noqa: E402
+
 REPO = Path(__file__).resolve().parent.parent
 S0_M, SPAN_M = 0.45, 0.15        # inside the Table 2 stroke, 443.593 to 612.193 mm
+OVERRUN = 'Input overrun'
+ANSWERED_MIN = 0.999
+P99_MAX_MS = 10.0
+CAPACITY_RATES = (250, 500, 1000, 2000, 4000)
 
 
 class Round(NamedTuple):
     """One measured run of one target."""
 
     target: str
+    rate_hz: float
     sent: int
     answered: int
     p50_ms: float
     p99_ms: float
     max_ms: float
+    cpu_us_per_sample: float
+    callback_p50_us: float | None
 
 
 def _percentile(values: list[float], q: float) -> float:
+    if not values:
+        return float('nan')
     ordered = sorted(values)
     return ordered[min(len(ordered) - 1, int(round(q * (len(ordered) - 1))))]
+
+
+def _cpu_ns(pid: int) -> int:
+    """CPU time of every thread of process ``pid`` so far, ns (scheduler statistics)."""
+    total = 0
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        try:
+            total += int((task / 'schedstat').read_text().split()[0])
+        except (OSError, IndexError, ValueError):
+            continue  # a thread that just ended
+    return total
+
+
+def _first_position(data: bytes) -> float:
+    """position[0] of a little-endian sensor_msgs/JointState CDR payload."""
+    u32 = struct.Struct('<I').unpack_from
+    pos = 4 + 8                                  # encapsulation, stamp
+    pos += 4 + u32(data, pos)[0]                 # frame_id
+    pos += -(pos - 4) % 4
+    count = u32(data, pos)[0]
+    pos += 4
+    for _ in range(count):                       # names
+        pos += 4 + u32(data, pos)[0]
+        pos += -(pos - 4) % 4
+    pos += 4                                     # position's length
+    pos += -(pos - 4) % 8
+    return float(struct.unpack_from('<d', data, pos)[0])
 
 
 def _start(target: str, ns: str, record_dir: str | None) -> subprocess.Popen[bytes]:
@@ -58,7 +111,9 @@ def _start(target: str, ns: str, record_dir: str | None) -> subprocess.Popen[byt
         cmd = [sys.executable, str(REPO / 'bench' / 'relay.py')]
     else:
         cmd = [sys.executable, '-m', 'gear_kinematics.ros.node']
-    cmd += ['--ros-args', '-r', f'__ns:={ns}', '--log-level', 'warn']
+    # /diagnostics is absolute: remapped into the namespace, so that only this node's counts.
+    cmd += ['--ros-args', '-r', f'__ns:={ns}', '-r', f'/diagnostics:={ns}/diagnostics',
+            '--log-level', 'warn']
     if target != 'relay':
         cmd += ['-p', 'mode:=subscribe', '-p', 'input_timeout_s:=5.0']
         if record_dir:
@@ -66,120 +121,244 @@ def _start(target: str, ns: str, record_dir: str | None) -> subprocess.Popen[byt
     return subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL)
 
 
-def measure(driver: Node, executor: SingleThreadedExecutor, target: str, rate_hz: float,
-            seconds: float, record: bool) -> Round:
-    """Run one target process and measure every sample's latency."""
-    ns = f'/bench_{target}_{random.randrange(1 << 30)}'
-    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-    pub = driver.create_publisher(Float64, f'{ns}/actuator/length', qos)
-    n = int(rate_hz * seconds)
-    warmup = int(rate_hz * 0.2)
-    step = SPAN_M / (n + warmup)
-    sent_ns = [0] * (n + warmup)
-    got_ns: dict[int, int] = {}
+class Driver:
+    """The bench's rclpy side: one node, a raw joint_states taker and a diagnostics taker."""
 
-    def on_state(msg: JointState) -> None:
-        i = round((msg.position[0] - S0_M) / step)
-        got_ns.setdefault(i, time.perf_counter_ns())
+    def __init__(self) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = Node('bench_driver', context=self.context)
 
-    sub = driver.create_subscription(JointState, f'{ns}/joint_states', on_state, qos)
-    record_dir = tempfile.mkdtemp(prefix='bench_rec_') if record else None
-    proc = _start(target, ns, record_dir)
-    try:
-        deadline = time.monotonic() + 30.0
-        while pub.get_subscription_count() == 0 or driver.count_publishers(
-                f'{ns}/joint_states') == 0:
-            executor.spin_once(timeout_sec=0.05)
-            if time.monotonic() > deadline or proc.poll() is not None:
-                raise RuntimeError(f'{target} did not come up')
-        time.sleep(0.5)  # let reliable matching settle both ways
+    def close(self) -> None:
+        """Destroy the node and shut its context down."""
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
 
-        def publish_all() -> None:
-            period_ns = int(1e9 / rate_hz)
-            next_ns = time.perf_counter_ns()
-            for i in range(n + warmup):
+    def _take_until(self, subs: list[Any], handlers: list[Any], done: Any,
+                    timeout_s: float) -> None:
+        """Take every ready message of ``subs`` until ``done()`` or ``timeout_s`` passes."""
+        wait_set = _rclpy.WaitSet(len(subs), 0, 0, 0, 0, 0, self.context.handle)
+        end = time.monotonic() + timeout_s
+        while not done() and time.monotonic() < end:
+            wait_set.clear_entities()
+            for sub in subs:
+                wait_set.add_subscription(sub.handle)
+            wait_set.wait(10_000_000)
+            for sub, handle in zip(subs, handlers, strict=True):
                 while True:
-                    now = time.perf_counter_ns()
-                    if now >= next_ns:
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                    if taken is None:
                         break
-                    if next_ns - now > 200_000:
-                        time.sleep((next_ns - now - 150_000) * 1e-9)
-                sent_ns[i] = time.perf_counter_ns()
-                pub.publish(Float64(data=S0_M + i * step))
-                next_ns += period_ns
+                    handle(taken[0])
 
-        thread = threading.Thread(target=publish_all, daemon=True)
-        thread.start()
-        while thread.is_alive():
-            executor.spin_once(timeout_sec=0.001)
-        end = time.monotonic() + 1.0
-        while time.monotonic() < end and len(got_ns) < n + warmup:
-            executor.spin_once(timeout_sec=0.01)
-    finally:
-        proc.send_signal(signal.SIGINT)
+    def measure(self, target: str, rate_hz: float, seconds: float, record: bool) -> Round:
+        """Run one target process at ``rate_hz`` and measure every sample's latency."""
+        node = self.node
+        ns = f'/bench_{target}_{random.randrange(1 << 30)}'
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        pub = node.create_publisher(Float64, f'{ns}/actuator/length', qos)
+        n = int(rate_hz * seconds)
+        warmup = int(rate_hz * 0.2)
+        step = SPAN_M / (n + warmup)
+        payloads = [float64_cdr(S0_M + i * step) for i in range(n + warmup)]
+        sent_ns = [0] * (n + warmup)
+        got_ns: dict[int, int] = {}
+        paths_us: list[float] = []
+
+        def on_state(data: bytes) -> None:
+            i = round((_first_position(data) - S0_M) / step)
+            got_ns.setdefault(i, time.perf_counter_ns())
+
+        def on_diagnostics(msg: Any) -> None:
+            for status in msg.status:
+                if status.name.endswith(OVERRUN):
+                    value = dict((kv.key, kv.value) for kv in status.values).get(
+                        'callback_path_p50_us', 'nan')
+                    if value != 'nan' and publishing.is_set():
+                        paths_us.append(float(value))
+
+        from diagnostic_msgs.msg import DiagnosticArray
+        sub = node.create_subscription(JointState, f'{ns}/joint_states', lambda _: None, qos,
+                                       raw=True)
+        diag = node.create_subscription(DiagnosticArray, f'{ns}/diagnostics', lambda _: None,
+                                        100)
+        subs, handlers = [sub, diag], [on_state, on_diagnostics]
+        record_dir = tempfile.mkdtemp(prefix='bench_rec_') if record else None
+        proc = _start(target, ns, record_dir)
+        publishing = threading.Event()
         try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-        driver.destroy_subscription(sub)
-        driver.destroy_publisher(pub)
-    latencies = [(got_ns[i] - sent_ns[i]) * 1e-6 for i in range(warmup, n + warmup)
-                 if i in got_ns]
-    return Round(target + (' +rec' if record else ''), n, len(latencies),
-                 _percentile(latencies, 0.5), _percentile(latencies, 0.99), max(latencies))
+            deadline = time.monotonic() + 60.0
+            while pub.get_subscription_count() == 0 or node.count_publishers(
+                    f'{ns}/joint_states') == 0:
+                self._take_until(subs, handlers, lambda: False, 0.05)
+                if time.monotonic() > deadline or proc.poll() is not None:
+                    raise RuntimeError(f'{target} did not come up')
+            self._take_until(subs, handlers, lambda: False, 0.5)  # let matching settle
+
+            def publish_all() -> None:
+                period_ns = int(1e9 / rate_hz)
+                next_ns = time.perf_counter_ns()
+                for i in range(n + warmup):
+                    now = time.perf_counter_ns()
+                    if next_ns > now:
+                        time.sleep((next_ns - now) * 1e-9)
+                    sent_ns[i] = time.perf_counter_ns()
+                    pub.publish(payloads[i])
+                    next_ns += period_ns
+
+            cpu0 = _cpu_ns(proc.pid)
+            publishing.set()
+            thread = threading.Thread(target=publish_all, daemon=True)
+            thread.start()
+            self._take_until(subs, handlers, lambda: not thread.is_alive(), seconds + 60.0)
+            thread.join()
+            self._take_until(subs, handlers, lambda: len(got_ns) >= n + warmup, 1.0)
+            cpu1 = _cpu_ns(proc.pid)
+            publishing.clear()
+        finally:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            node.destroy_subscription(sub)
+            node.destroy_subscription(diag)
+            node.destroy_publisher(pub)
+            if record_dir:
+                shutil.rmtree(record_dir, ignore_errors=True)
+        latencies = [(got_ns[i] - sent_ns[i]) * 1e-6 for i in range(warmup, n + warmup)
+                     if i in got_ns]
+        return Round(target + (' +rec' if record else ''), rate_hz, n, len(latencies),
+                     _percentile(latencies, 0.5), _percentile(latencies, 0.99),
+                     max(latencies, default=float('nan')), (cpu1 - cpu0) * 1e-3 / (n + warmup),
+                     statistics.median(paths_us) if paths_us else None)
+
+
+TARGETS = (('relay', False), ('node', False), ('node', True))
+
+
+def _print_round(r: Round) -> None:
+    path = '' if r.callback_p50_us is None else f' callback path p50 {r.callback_p50_us:6.1f} us'
+    print(f'  {r.rate_hz:6.0f} Hz {r.target:10s} answered {r.answered:6d}/{r.sent:6d} '
+          f'p50 {r.p50_ms:7.3f} ms p99 {r.p99_ms:8.3f} ms max {r.max_ms:8.3f} ms '
+          f'CPU {r.cpu_us_per_sample:6.1f} us/sample{path}', flush=True)
+
+
+def _keeps_up(r: Round) -> bool:
+    return r.answered >= ANSWERED_MIN * r.sent and r.p99_ms <= P99_MAX_MS
+
+
+def run_default(driver: Driver, rate_hz: float, seconds: float, rounds: int) -> list[Round]:
+    """Interleaved rounds at one rate; prints the table and the verdicts."""
+    results: list[Round] = []
+    for _ in range(rounds):
+        for target, record in TARGETS:
+            r = driver.measure(target, rate_hz, seconds, record)
+            results.append(r)
+            _print_round(r)
+
+    def med(name: str, field: str) -> float:
+        values = [getattr(r, field) for r in results if r.target == name]
+        values = [v for v in values if v is not None]
+        return statistics.median(values) if values else float('nan')
+
+    print(f'\n{rate_hz:g} Hz for {seconds:g} s x {rounds} rounds (medians of rounds)')
+    print('| target | p50 latency (ms) | p99 latency (ms) | answered | CPU per sample (us) |'
+          ' callback path p50 (us) |')
+    print('|---|---|---|---|---|---|')
+    for name in ('relay', 'node', 'node +rec'):
+        answered = sum(r.answered for r in results if r.target == name)
+        sent = sum(r.sent for r in results if r.target == name)
+        path = med(name, 'callback_p50_us')
+        print(f'| {name} | {med(name, "p50_ms"):.3f} | {med(name, "p99_ms"):.3f} | '
+              f'{answered}/{sent} | {med(name, "cpu_us_per_sample"):.1f} | '
+              f'{"-" if path != path else f"{path:.1f}"} |')
+    relay_p50 = med('relay', 'p50_ms')
+    every = all(r.answered == r.sent for r in results if r.target.startswith('node'))
+    print(f'\nevery sample answered by the node: {"PASS" if every else "FAIL"}')
+    for name in ('node', 'node +rec'):
+        ratio = med(name, 'p50_ms') / relay_p50
+        print(f'{name} p50 / relay p50 = {ratio:.2f} (target <= 1.5): '
+              f'{"PASS" if ratio <= 1.5 else "FAIL"}')
+        cpu = med(name, 'cpu_us_per_sample') / med('relay', 'cpu_us_per_sample')
+        print(f'{name} CPU per sample / relay CPU per sample = {cpu:.2f} (target <= 1): '
+              f'{"PASS" if cpu <= 1.0 else "FAIL"}')
+    print(f'node +rec callback path p50 {med("node +rec", "callback_p50_us"):.1f} us '
+          "(the node's own measure, input taken to last publish)")
+    print(calibration_line(relay_p50))
+    return results
+
+
+def run_capacity(driver: Driver, seconds: float, max_rate_hz: float) -> list[Round]:
+    """Step the rate up, interleaving the targets; print each one's capacity."""
+    results: list[Round] = []
+    rate = CAPACITY_RATES[0]
+    rates = list(CAPACITY_RATES)
+    while rates[-1] * 2 <= max_rate_hz:
+        rates.append(rates[-1] * 2)
+    failed_twice: set[str] = set()
+    for rate in rates:
+        for target, record in TARGETS:
+            name = target + (' +rec' if record else '')
+            if name in failed_twice:
+                continue
+            r = driver.measure(target, rate, seconds, record)
+            results.append(r)
+            _print_round(r)
+        for name in {t + (' +rec' if rec else '') for t, rec in TARGETS}:
+            mine = [r for r in results if r.target == name]
+            if len(mine) >= 2 and not _keeps_up(mine[-1]) and not _keeps_up(mine[-2]):
+                failed_twice.add(name)  # two rates in a row past capacity: enough
+        if len(failed_twice) == len(TARGETS):
+            break
+    print(f'\ncapacity: highest rate with >= {100 * ANSWERED_MIN:g} % answered and '
+          f'p99 <= {P99_MAX_MS:g} ms ({seconds:g} s per step)')
+    print('| target | capacity (Hz) | CPU per sample at capacity (us) | p99 at 2x capacity (ms) |'
+          ' answered at 2x capacity |')
+    print('|---|---|---|---|---|')
+    capacity: dict[str, float] = {}
+    for name in ('relay', 'node', 'node +rec'):
+        mine = [r for r in results if r.target == name]
+        ok = [r for r in mine if _keeps_up(r)]
+        best = max(ok, key=lambda r: r.rate_hz) if ok else None
+        capacity[name] = best.rate_hz if best else 0.0
+        over = [r for r in mine if best and r.rate_hz >= 2 * best.rate_hz]
+        twice = min(over, key=lambda r: r.rate_hz) if over else None
+        print(f'| {name} | {capacity[name]:.0f} | '
+              f'{best.cpu_us_per_sample if best else float("nan"):.1f} | '
+              f'{twice.p99_ms if twice else float("nan"):.3f} | '
+              f'{f"{twice.answered}/{twice.sent}" if twice else "-"} |')
+    verdict = capacity['node +rec'] >= capacity['relay']
+    print(f'\nnode +rec capacity >= relay capacity: {"PASS" if verdict else "FAIL"}')
+    relay_1k = [r.p50_ms for r in results if r.target == 'relay' and r.rate_hz == 1000]
+    print(calibration_line(relay_1k[0] if relay_1k else None))
+    return results
 
 
 def main() -> int:
-    """Run the rounds and print the table and the verdicts."""
+    """Run the benchmark chosen by the arguments."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--rate', type=float, default=1000.0, help='input rate, Hz')
-    parser.add_argument('--seconds', type=float, default=4.0, help='per round, s')
+    parser.add_argument('--seconds', type=float, default=None,
+                        help='per round, s (default 4; 2 with --capacity)')
     parser.add_argument('--rounds', type=int, default=3)
-    parser.add_argument('--record', action='store_true',
-                        help='also run the node with recording on (record_path set)')
+    parser.add_argument('--capacity', action='store_true',
+                        help="step the rate up and report each target's capacity")
+    parser.add_argument('--max-rate', type=float, default=64000.0,
+                        help='--capacity: highest rate to try, Hz')
     args = parser.parse_args()
+    print(calibration_line(), flush=True)
     os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 101)))
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    context = Context()
-    rclpy.init(context=context)
-    driver = Node('bench_driver', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(driver)
-    targets = [('relay', False), ('node', False)] + ([('node', True)] if args.record else [])
-    rounds: list[Round] = []
-    for _ in range(args.rounds):
-        for target, record in targets:
-            r = measure(driver, executor, target, args.rate, args.seconds, record)
-            rounds.append(r)
-            print(f'  {r.target:10s} sent {r.sent:5d} answered {r.answered:5d} '
-                  f'p50 {r.p50_ms:6.3f} ms p99 {r.p99_ms:6.3f} ms max {r.max_ms:7.3f} ms',
-                  flush=True)
-    executor.shutdown()
-    driver.destroy_node()
-    rclpy.try_shutdown(context=context)
-
-    def med(name: str, field: str) -> float:
-        return statistics.median(getattr(r, field) for r in rounds if r.target == name)
-
-    print(f'\n{args.rate:g} Hz for {args.seconds:g} s x {args.rounds} rounds (medians of rounds)')
-    print('| target | p50 latency (ms) | p99 latency (ms) | answered |')
-    print('|---|---|---|---|')
-    names = sorted({r.target for r in rounds}, key=[r.target for r in rounds].index)
-    for name in names:
-        answered = sum(r.answered for r in rounds if r.target == name)
-        sent = sum(r.sent for r in rounds if r.target == name)
-        print(f'| {name} | {med(name, "p50_ms"):.3f} | {med(name, "p99_ms"):.3f} | '
-              f'{answered}/{sent} |')
-    ratio = med('node', 'p50_ms') / med('relay', 'p50_ms')
-    every = all(r.answered == r.sent for r in rounds if r.target.startswith('node'))
-    verdict = 'PASS' if ratio <= 3 else 'FAIL'
-    print(f'\nnode p50 / relay p50 = {ratio:.2f}  (target <= 3): {verdict}')
-    p99 = med('node', 'p99_ms')
-    print(f'node p99 = {p99:.3f} ms  (target <= 5 ms): {"PASS" if p99 <= 5.0 else "FAIL"}')
-    print(f'every sample answered: {"PASS" if every else "FAIL"}')
-    if args.record:
-        rec = med('node +rec', 'p99_ms')
-        print(f'node p99 with recording {rec:.3f} ms vs off {p99:.3f} ms: ratio {rec / p99:.2f}')
+    driver = Driver()
+    try:
+        if args.capacity:
+            run_capacity(driver, args.seconds or 2.0, args.max_rate)
+        else:
+            run_default(driver, args.rate, args.seconds or 4.0, args.rounds)
+    finally:
+        driver.close()
     return 0
 
 

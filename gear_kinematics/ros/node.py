@@ -76,7 +76,7 @@ STALE_CHECK_PERIOD_S = 0.05
 SPIN_PERIOD_S = 0.1          # longest wait before a signal is noticed
 MAX_PATH_SAMPLES = 100_000   # callback-path durations kept per diagnostic window
 #: Input samples found waiting at one wake-up that are all solved; more: only the newest.
-MAX_BATCH_SOLVED = 8
+MAX_BATCH_SOLVED = 32
 
 #: The float parameters and their ranges; an integer given for one is taken as that float.
 FLOAT_RANGES: dict[str, tuple[float, float]] = {

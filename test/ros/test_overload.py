@@ -8,9 +8,9 @@ process. Judged by content, not by time:
   processed one and skipped samples counted; it returns to OK once the input slows down;
 - the lag stays bounded, in samples: when the node answers sample i (its stamp), the sender
   had sent only a few samples more (found from the sender's own checkpoints on the same
-  system clock): the median and the 75th percentile of that lag are a tenth and a quarter
-  of the input queue's depth, where a node that solved every sample would sit at that depth
-  (its lag grows until DDS drops the oldest);
+  system clock): the median and the 75th percentile of that lag are within a tenth and a
+  half of the input queue's depth, where a node that solved every sample would sit at that
+  depth (its lag grows until DDS drops the oldest);
 - the newest sample wins: the last sample sent is answered.
 """
 
@@ -103,4 +103,4 @@ def test_overload_bounded_lag_and_overrun_diagnostic(tmp_path):
           f'p75 {q[int(0.75 * len(q))]:.0f} p90 {q[int(0.9 * len(q))]:.0f} samples')
     # A node that solved every sample would sit at the input queue's depth, or beyond.
     assert q[len(q) // 2] <= INPUT_DEPTH / 10, q[len(q) // 2]
-    assert q[int(0.75 * len(q))] <= INPUT_DEPTH / 4, q[int(0.75 * len(q))]
+    assert q[int(0.75 * len(q))] <= INPUT_DEPTH / 2, q[int(0.75 * len(q))]
