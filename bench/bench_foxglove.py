@@ -195,29 +195,32 @@ def part1(rate_hz: float, seconds: float, rounds: int) -> None:
     payloads = _payloads(n)
     topics = [LiveTopic(topic, type_name, message_definition(type_name),
                         latched=topic == '/gear/position') for topic, type_name in TYPES.items()]
-    results: dict[str, list[tuple[float, float]]] = {kind: [] for kind in CLIENTS}
+    results: dict[str, list[tuple[float, float, float]]] = {kind: [] for kind in CLIENTS}
     for r in range(rounds):
         for kind in CLIENTS:
             view = LiveView(host='127.0.0.1', port=0, topics=topics, frame_id='gear_base',
-                            geometry=load_geometry())
+                            geometry=load_geometry(), log=lambda level, text: None)
             try:
                 with client(kind, view.url):
                     costs = per_sample_cost(view, payloads, rate_hz)
             finally:
                 view.close()
             p50, p99 = _percentile(costs, 0.5), _percentile(costs, 0.99)
-            results[kind].append((p50, p99))
+            mean = statistics.fmean(costs)
+            results[kind].append((p50, p99, mean))
             print(f'  round {r + 1} {kind:15s} per sample p50 {p50:7.1f} us p99 {p99:7.1f} us '
-                  f'max {max(costs):8.1f} us', flush=True)
+                  f'mean {mean:7.1f} us max {max(costs):8.1f} us', flush=True)
     budget_us = 1e6 / rate_hz
     print(f'\nPart 1: live view calls per sample at {rate_hz:g} Hz, {n} samples x {rounds} '
           f'rounds (medians of rounds); budget {budget_us:.0f} us per sample')
-    print('| client | p50 per sample (us) | p99 per sample (us) | p99 / budget |')
-    print('|---|---|---|---|')
+    print('| client | p50 per sample (us) | p99 per sample (us) | mean per sample (us) '
+          '| mean / budget |')
+    print('|---|---|---|---|---|')
     for kind in CLIENTS:
-        p50 = statistics.median(x[0] for x in results[kind])
-        p99 = statistics.median(x[1] for x in results[kind])
-        print(f'| {kind} | {p50:.1f} | {p99:.1f} | {100 * p99 / budget_us:.1f} % |')
+        p50, p99, mean = (statistics.median(x[i] for x in results[kind]) for i in range(3))
+        print(f'| {kind} | {p50:.1f} | {p99:.1f} | {mean:.1f} | '
+              f'{100 * mean / budget_us:.1f} % |')
+    print('(the scene is built at 10 Hz, every 100th sample at 1 kHz: it sets the p99)')
 
 
 # Part 2 ---------------------------------------------------------------------------------
