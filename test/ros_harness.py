@@ -1,4 +1,10 @@
-"""Real-ROS test harness: node processes and an in-process probe on its own rclpy context."""
+"""Real-ROS test harness: node processes and an in-process probe on its own rclpy context.
+
+Tests wait for the content they need, never for a time (issue 8): a wait ends as soon as
+its condition holds, and its deadline is generous, so that a slow or loaded machine only
+makes a passing test take longer. :data:`START_S` covers a node process's start-up and
+discovery, :data:`WAIT_S` any one answer after that.
+"""
 
 from __future__ import annotations
 
@@ -19,6 +25,9 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 REPO = Path(__file__).resolve().parent.parent
+START_S = 60.0    # deadline: a node process starts, discovers the probe, answers
+WAIT_S = 30.0     # deadline: one more answer from a node that is up
+STOP_S = 60.0     # deadline: a signalled node exits (a recording finished)
 
 
 class NodeProcess:
@@ -35,13 +44,14 @@ class NodeProcess:
         self.stderr_path = tmp_path / 'node.stderr'
         self._out = self.stdout_path.open('wb')
         self._err = self.stderr_path.open('wb')
+        self.started = time.monotonic()   # for bounds relative to this node's own start-up
         self.process = subprocess.Popen(args, stdout=self._out, stderr=self._err, cwd=REPO,
                                         env={**os.environ, **(env or {})})
 
     def alive(self) -> bool:
         return self.process.poll() is None
 
-    def stop(self, sig: int = signal.SIGINT, timeout_s: float = 10.0) -> tuple[int, float]:
+    def stop(self, sig: int = signal.SIGINT, timeout_s: float = STOP_S) -> tuple[int, float]:
         """Send ``sig`` and wait; returns (exit code, seconds it took)."""
         start = time.monotonic()
         if self.alive():

@@ -1,19 +1,24 @@
 """The live node over real rclpy and Fast DDS, the node in its own process (issue: live node).
 
 Each test starts `python -m gear_kinematics.ros.node` as a child process and talks to it from an
-in-process probe on its own rclpy context; conftest.py isolates the DDS domain.
+in-process probe on its own rclpy context; conftest.py isolates the DDS domain. Every wait is
+for the content the test needs, with a generous deadline (ros_harness.START_S, WAIT_S); rates
+come from the node's own stamps, and the one time bounded is bounded by another time of the
+same run (issue 8).
 """
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 import signal
+import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
-from ros_harness import node_process, probe, statuses
+from ros_harness import node_process, probe, START_S, statuses, WAIT_S
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -41,26 +46,34 @@ def _interior(at: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return math.atan2(abs(u[0] * v[1] - u[1] * v[0]), float(u @ v))
 
 
+def _level(array, name: str):
+    """The level of status ``name`` in a DiagnosticArray, None if the array lacks it."""
+    return statuses(array).get(name, (None,))[0]
+
+
+def _stamp_rate_hz(messages) -> float:
+    """Messages per second of the node's own clock, from the first stamp to the last."""
+    stamps = [_ns(m.header.stamp) for m in messages]
+    return (len(stamps) - 1) / ((stamps[-1] - stamps[0]) * 1e-9)
+
+
 def test_generate_mode_rate_and_values(tmp_path):
-    """Generate mode: joint_states at rate_hz +-10 %, each matching the model at its s.
+    """Generate mode: joint_states at rate_hz +-10 % of the node's clock, each matching the model.
 
     Values are checked at the published actuator length against the library (gk.solve,
     converted to SI), against the tests' independent Newton solver of the loop-closure
     constraints (test_independent_solver.py, no closed form), and by a geometric check of the
     published Cartesian positions alone (Table 2 distances, atan2 directions, interior angles).
     """
-    rate_hz = 50.0
+    rate_hz, window = 50.0, 100
     with probe() as p, node_process(tmp_path, {'rate_hz': rate_hz, 'hold_s': 0.2}) as node:
         js = p.subscribe(JointState, 'joint_states')
         joints = p.subscribe(MultiDOFJointTrajectory, 'mechanism/joints')
-        assert p.spin_until(lambda: len(js) > 5, 20.0), node.output()
+        assert p.spin_until(lambda: len(js) > 5, START_S), node.output()
         start = len(js)
-        t0 = time.monotonic()
-        p.spin_for(3.0)
-        elapsed = time.monotonic() - t0
-        received = len(js) - start
+        assert p.spin_until(lambda: len(js) >= start + window, WAIT_S), node.output()
         assert node.alive()
-    measured_hz = received / elapsed
+    measured_hz = _stamp_rate_hz([m for _, m in js[start:]])
     assert abs(measured_hz - rate_hz) <= 0.1 * rate_hz, measured_hz
 
     by_stamp = {(m.header.stamp.sec, m.header.stamp.nanosec): m for _, m in joints}
@@ -99,9 +112,13 @@ def test_generate_mode_rate_and_values(tmp_path):
         assert msg.position[5] == pytest.approx(_interior(pos['I'], c_m, pos['H']), abs=1e-9)
         assert msg.position[6] == pytest.approx(_interior(pos['H'], g_m, pos['I']), abs=1e-9)
         checked += 1
-    assert checked >= 0.9 * rate_hz * 3.0
+    assert checked >= 0.9 * (len(js) - start)
 
-    # The independent numeric check: Newton on the constraints at every published s.
+    # The independent numeric check: Newton on the constraints at every published s. Its
+    # folder is on sys.path only when pytest collected it, so this file runs alone too.
+    model_tests = str(Path(__file__).resolve().parents[1] / 'model')
+    if model_tests not in sys.path:
+        sys.path.append(model_tests)
     from test_independent_solver import _unpack, branch, newton
     s_path, x_path = branch('table2')
     pairs = [(m, by_stamp[(m.header.stamp.sec, m.header.stamp.nanosec)]) for _, m in js[start:]
@@ -121,7 +138,7 @@ def _collect_valid(js, s_m):
     return [m for _, m in js if abs(m.position[0] - s_m) < 1e-12]
 
 
-def _feed_until_answered(p, pub, js, s_m, timeout_s=20.0):
+def _feed_until_answered(p, pub, js, s_m, timeout_s=START_S):
     """Publish s_m until the node answers: the first samples can precede the match."""
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
@@ -144,11 +161,9 @@ def test_subscribe_mode_bad_input(tmp_path, bad_m, what):
         js = p.subscribe(JointState, 'joint_states')
         diags = p.subscribe(DiagnosticArray, '/diagnostics', depth=100)
         assert p.spin_until(lambda: pub.get_subscription_count() > 0
-                            and p.node.count_publishers('joint_states') > 0, 20.0)
+                            and p.node.count_publishers('joint_states') > 0, START_S)
         valid = (0.50, 0.51)
         assert _feed_until_answered(p, pub, js, valid[0]), node.output()
-        p.spin_for(0.1)
-        n_before = len(js)
         n_diag = len(diags)
         pub.publish(Float64(data=bad_m))
 
@@ -159,13 +174,16 @@ def test_subscribe_mode_bad_input(tmp_path, bad_m, what):
                     return True
             return False
 
-        assert p.spin_until(error_named, 5.0), [statuses(a) for _, a in diags[n_diag:]]
-        assert len(js) == n_before  # nothing was published for the bad sample
+        assert p.spin_until(error_named, WAIT_S), [statuses(a) for _, a in diags[n_diag:]]
         assert node.alive()
         pub.publish(Float64(data=valid[1]))
-        assert p.spin_until(lambda: _collect_valid(js, valid[1]), 5.0)
-        assert p.spin_until(lambda: statuses(diags[-1][1]).get(INPUT, (None,))[0] == OK, 3.0)
+        assert p.spin_until(lambda: _collect_valid(js, valid[1]), WAIT_S)
+        n_diag = len(diags)
+        assert p.spin_until(lambda: any(_level(a, INPUT) == OK for _, a in diags[n_diag:]),
+                            WAIT_S)
         assert node.alive()
+        # Nothing was published for the bad sample: every answer is at a valid length.
+        assert all(min(abs(m.position[0] - v) for v in valid) < 1e-12 for _, m in js)
         for _, msg in js:
             assert np.all(np.isfinite(msg.position)) and np.all(np.isfinite(msg.velocity))
         code, _ = node.stop()
@@ -178,12 +196,11 @@ def test_dyad_error_at_dead_centre_input(tmp_path):
     with probe() as p, node_process(tmp_path, {'mode': 'subscribe'}) as node:
         pub = p.node.create_publisher(Float64, 'actuator/length', 100)
         diags = p.subscribe(DiagnosticArray, '/diagnostics', depth=100)
-        assert p.spin_until(lambda: pub.get_subscription_count() > 0, 20.0)
+        assert p.spin_until(lambda: pub.get_subscription_count() > 0, START_S)
         pub.publish(Float64(data=0.436))
-        assert p.spin_until(lambda: any(statuses(a).get(DYAD, (None,))[0] == ERROR
-                                        for _, a in diags), 5.0), node.output()
-        status = next(statuses(a)[DYAD] for _, a in diags if DYAD in statuses(a)
-                      and statuses(a)[DYAD][0] == ERROR)
+        assert p.spin_until(lambda: any(_level(a, DYAD) == ERROR for _, a in diags),
+                            WAIT_S), node.output()
+        status = next(statuses(a)[DYAD] for _, a in diags if _level(a, DYAD) == ERROR)
         assert 'stretch dead centre' in status[1]
         assert float(status[2]['stretch_margin_m']) < 0.0
 
@@ -194,19 +211,25 @@ def test_stale_input(tmp_path):
                                                'input_timeout_s': 0.3}) as node:
         pub = p.node.create_publisher(Float64, 'actuator/length', 100)
         diags = p.subscribe(DiagnosticArray, '/diagnostics', depth=100)
-        assert p.spin_until(lambda: any(statuses(a).get(INPUT, (None,))[0] == STALE
-                                        for _, a in diags), 20.0), node.output()
-        assert p.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
+        assert p.spin_until(lambda: any(_level(a, INPUT) == STALE for _, a in diags),
+                            START_S), node.output()
+        assert p.spin_until(lambda: pub.get_subscription_count() > 0, WAIT_S)
         js = p.subscribe(JointState, 'joint_states')
+        fed_at = len(diags)
         assert _feed_until_answered(p, pub, js, 0.50), node.output()
         for i in range(25):
             pub.publish(Float64(data=0.50 + 1e-4 * i))
             p.spin_for(0.02)
-        assert p.spin_until(lambda: statuses(diags[-1][1])[INPUT][0] == OK, 3.0)
-        fed_at = len(diags)
-        p.spin_for(1.2)
-        levels = [statuses(a)[INPUT][0] for _, a in diags[fed_at:] if INPUT in statuses(a)]
-        assert STALE in levels, levels
+
+        def after_ok(level: int) -> bool:
+            """Whether ``level`` follows an OK in the arrays received since feeding began."""
+            levels = [_level(a, INPUT) for _, a in diags[fed_at:]]
+            return OK in levels and level in levels[levels.index(OK) + 1:]
+
+        assert p.spin_until(lambda: OK in [_level(a, INPUT) for _, a in diags[fed_at:]],
+                            WAIT_S), [statuses(a) for _, a in diags[fed_at:]]
+        assert p.spin_until(lambda: after_ok(STALE), WAIT_S), [
+            _level(a, INPUT) for _, a in diags[fed_at:]]
         assert node.alive()
 
 
@@ -218,10 +241,13 @@ def test_generate_mode_dyad_warn_at_wheel_down_then_ok(tmp_path):
     """
     with probe() as p, node_process(tmp_path, {'hold_s': 1.5, 'rate_hz': 100.0}) as node:
         diags = p.subscribe(DiagnosticArray, '/diagnostics', depth=100)
-        assert p.spin_until(lambda: any(statuses(a).get(DYAD, (None,))[0] == WARN
-                                        for _, a in diags), 20.0), node.output()
-        assert p.spin_until(lambda: statuses(diags[-1][1]).get(DYAD, (None,))[0] == OK, 6.0)
-        warn = next(statuses(a)[DYAD] for _, a in diags if statuses(a)[DYAD][0] == WARN)
+        assert p.spin_until(lambda: any(_level(a, DYAD) == WARN for _, a in diags),
+                            START_S), node.output()
+        # Not every array carries every status: look for the one with that name.
+        warned_at = next(i for i, (_, a) in enumerate(diags) if _level(a, DYAD) == WARN)
+        assert p.spin_until(lambda: any(_level(a, DYAD) == OK for _, a in diags[warned_at:]),
+                            WAIT_S), [_level(a, DYAD) for _, a in diags]
+        warn = statuses(diags[warned_at][1])[DYAD]
         assert math.degrees(float(warn[2]['mu_H_rad'])) == pytest.approx(163.9, abs=0.05)
         for _, arr in diags:
             for status in arr.status:
@@ -231,13 +257,18 @@ def test_generate_mode_dyad_warn_at_wheel_down_then_ok(tmp_path):
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_signals_end_cleanly(tmp_path, sig):
-    """SIGINT and SIGTERM end the node with exit 0 within 2 s."""
+    """SIGINT and SIGTERM end the node with exit 0, sooner than it took to start.
+
+    The bound is relative to the same run: start-up (interpreter, imports, discovery, first
+    messages) against shutdown, so a slow machine slows both.
+    """
     with probe() as p, node_process(tmp_path, {'rate_hz': 200.0}) as node:
         js = p.subscribe(JointState, 'joint_states')
-        assert p.spin_until(lambda: len(js) > 3, 20.0), node.output()
+        assert p.spin_until(lambda: len(js) > 3, START_S), node.output()
+        started_s = time.monotonic() - node.started
         code, took = node.stop(sig)
     assert code == 0
-    assert took < 2.0
+    assert took < started_s, (took, started_s)
     assert 'Traceback' not in node.output()
 
 
@@ -246,7 +277,7 @@ def test_bad_config_exits_with_one_line(tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text('links_mm: {BC: -1}\n')
     with node_process(tmp_path, {'config': str(bad)}) as node:
-        code = node.process.wait(timeout=20)
+        code = node.process.wait(timeout=START_S)
         out = node.output()
     assert code != 0
     assert 'Traceback' not in out
@@ -259,18 +290,16 @@ def test_integer_given_for_a_float_parameter(tmp_path):
     """`-p rate_hz:=25` is taken as 25.0 Hz (ROS alone would refuse an integer)."""
     with probe() as p, node_process(tmp_path, {'rate_hz': 25, 'hold_s': 0}) as node:
         js = p.subscribe(JointState, 'joint_states')
-        assert p.spin_until(lambda: len(js) > 3, 20.0), node.output()
+        assert p.spin_until(lambda: len(js) > 3, START_S), node.output()
         start = len(js)
-        t0 = time.monotonic()
-        p.spin_for(2.0)
-        rate = (len(js) - start) / (time.monotonic() - t0)
-    assert rate == pytest.approx(25.0, rel=0.1)
+        assert p.spin_until(lambda: len(js) >= start + 40, WAIT_S), node.output()
+    assert _stamp_rate_hz([m for _, m in js[start:]]) == pytest.approx(25.0, rel=0.1)
 
 
 def test_out_of_range_parameter_rejected_at_start(tmp_path):
     """A parameter outside its descriptor's range stops the node with a one-line reason."""
     with node_process(tmp_path, {'rate_hz': -5.0}) as node:
-        code = node.process.wait(timeout=20)
+        code = node.process.wait(timeout=START_S)
         out = node.output()
     assert code != 0 and 'rate_hz' in out and 'Traceback' not in out
 
@@ -278,8 +307,10 @@ def test_out_of_range_parameter_rejected_at_start(tmp_path):
 def test_sim_time_generate_follows_clock(tmp_path):
     """use_sim_time: the generated law follows /clock, and every stamp is sim time.
 
-    /clock runs at 10x real time, paced by the wall clock: the full 8 s stroke (Table 2) must
-    pass in under a second of wall time. Then /clock pauses: the law stops with it.
+    /clock runs at 10x real time, paced by the wall clock. The full 8 s stroke (Table 2) must
+    pass at the pace of /clock, not of the wall clock: the stroke's sim time over its wall
+    time (as the probe received it) is at least a third of the ratio /clock itself kept in
+    this run (a law on the wall clock would give 1). Then /clock pauses: the law stops with it.
     """
     from rosgraph_msgs.msg import Clock
     params = {'use_sim_time': True, 'hold_s': 0.0, 'rate_hz': 100.0}
@@ -289,7 +320,7 @@ def test_sim_time_generate_follows_clock(tmp_path):
         arrivals: list[float] = []
         p.node.create_subscription(JointState, 'joint_states',
                                    lambda m: arrivals.append(time.monotonic()), 1000)
-        assert p.spin_until(lambda: clock_pub.get_subscription_count() > 0, 20.0)
+        assert p.spin_until(lambda: clock_pub.get_subscription_count() > 0, START_S)
         sim_ns = 1_000_000_000
         while not js:  # until the node is on the clock, tick slowly
             clock_pub.publish(Clock(clock=_time_msg(sim_ns)))
@@ -303,8 +334,9 @@ def test_sim_time_generate_follows_clock(tmp_path):
             sim_ns = sim0 + int(10.0 * (time.monotonic() - wall0) * 1e9)
             clock_pub.publish(Clock(clock=_time_msg(sim_ns)))
             p.spin_for(0.001)
-        p.spin_for(0.2)
-        # Paused: /clock stops, so does the law.
+        clock_ratio = (sim_ns - sim0) * 1e-9 / (time.monotonic() - wall0)
+        # Paused: /clock stops, so does the law. First the answers to the last ticks arrive.
+        p.spin_until(lambda: _ns(js[-1][1].header.stamp) >= sim_ns - 50_000_000, WAIT_S)
         n_paused = len(js)
         p.spin_for(1.0)
         paused_extra = len(js) - n_paused
@@ -315,7 +347,12 @@ def test_sim_time_generate_follows_clock(tmp_path):
     reached = next(i for i, s in enumerate(s_mm) if abs(s - end) < 1e-6)
     moving = next(i for i, s in enumerate(s_mm) if s > GEOMETRY.s0_mm + 1e-6)
     stroke_wall_s = arrivals[reached] - arrivals[moving - 1]
-    assert stroke_wall_s < 1.0, stroke_wall_s          # 8 s of sim time at 10x
+    stroke_sim_s = (stamps[reached] - stamps[moving - 1]) * 1e-9
+    # Table 2: 8 s, to within the coarsest /clock step the node saw.
+    step_s = max(b - a for a, b in zip(stamps[moving - 1:reached], stamps[moving:reached + 1],
+                                       strict=True)) * 1e-9
+    assert abs(stroke_sim_s - GEOMETRY.stroke_time_s) <= step_s + 1e-3, (stroke_sim_s, step_s)
+    assert stroke_sim_s / stroke_wall_s > clock_ratio / 3.0, (stroke_wall_s, clock_ratio)
     assert all(first_stamp_ns <= t <= sim_ns for t in stamps)  # sim stamps, not wall clock
     assert paused_extra <= 1                             # nothing moves while /clock pauses
     # The law in sim time: s = s0 + rate (t - t_start) wherever it is moving.
@@ -344,11 +381,11 @@ def test_parameter_updates_validated(tmp_path):
     with probe() as p, node_process(tmp_path, {'rate_hz': 50.0}) as node:
         js = p.subscribe(JointState, 'joint_states')
         client = AsyncParameterClient(p.node, 'gear_kinematics')
-        assert client.wait_for_services(timeout_sec=20.0), node.output()
+        assert client.wait_for_services(timeout_sec=START_S), node.output()
 
         def set_one(name, value):
             future = client.set_parameters([Parameter(name, value=value)])
-            assert p.spin_until(future.done, 10.0)
+            assert p.spin_until(future.done, WAIT_S)
             return future.result().results[0]
 
         refused = {name: set_one(name, value) for name, value in
@@ -360,8 +397,10 @@ def test_parameter_updates_validated(tmp_path):
         assert 'frame_id must not be empty' in refused['frame_id'].reason
         assert set_one('frame_id', 'fuselage').successful
         n = len(js)
-        assert p.spin_until(lambda: len(js) > n + 3, 5.0)
-        assert js[-1][1].header.frame_id == 'fuselage'
+        assert p.spin_until(lambda: js[-1][1].header.frame_id == 'fuselage', WAIT_S)
+        frames = [m.header.frame_id for _, m in js[n:]]
+        # Once changed, it stays: no message after the first 'fuselage' has the old frame.
+        assert set(frames[frames.index('fuselage'):]) == {'fuselage'}
 
 
 def _drive_clock(p, clock_pub, sim_ns: int, seconds: float, step_ns: int = 10_000_000,
@@ -392,19 +431,19 @@ def test_gear_position_sequence_over_a_loop(tmp_path):
         positions: list[str] = []
         p.node.create_subscription(String, 'gear/position',
                                    lambda m: positions.append(m.data), latched)
-        assert p.spin_until(lambda: clock_pub.get_subscription_count() > 0, 20.0)
+        assert p.spin_until(lambda: clock_pub.get_subscription_count() > 0, START_S)
         sim_ns = 1_000_000_000
         while not positions:
             sim_ns = _drive_clock(p, clock_pub, sim_ns, 0.05, real_step_s=0.01)
             assert sim_ns < 60_000_000_000, node.output()
         sim_ns = _drive_clock(p, clock_pub, sim_ns, 2 * (0.5 + 8.0) + 0.2)
-        p.spin_for(0.3)
+        full = ['DOWN', 'IN_TRANSIT', 'UP', 'IN_TRANSIT', 'DOWN']
+        assert p.spin_until(lambda: positions[:5] == full, WAIT_S), positions
         late: list[str] = []
         p.node.create_subscription(String, 'gear/position', lambda m: late.append(m.data),
                                    latched)
-        assert p.spin_until(lambda: late, 5.0)
+        assert p.spin_until(lambda: late, WAIT_S)
         assert node.alive()
-    assert positions[:5] == ['DOWN', 'IN_TRANSIT', 'UP', 'IN_TRANSIT', 'DOWN'], positions
     assert late == [positions[-1]]
 
 
@@ -420,16 +459,19 @@ def test_gear_position_fault_on_bad_and_stale_input(tmp_path):
         positions: list[str] = []
         p.node.create_subscription(String, 'gear/position',
                                    lambda m: positions.append(m.data), latched)
-        assert p.spin_until(lambda: positions == ['FAULT'], 20.0), node.output()
-        assert p.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
+        expected = ['FAULT', 'DOWN', 'FAULT', 'IN_TRANSIT', 'FAULT']
+        assert p.spin_until(lambda: positions == expected[:1], START_S), node.output()
+        assert p.spin_until(lambda: pub.get_subscription_count() > 0, WAIT_S)
         s0_m = GEOMETRY.s0_mm * 1e-3
         js = p.subscribe(JointState, 'joint_states')
         assert _feed_until_answered(p, pub, js, s0_m), node.output()
-        assert p.spin_until(lambda: positions[-1:] == ['DOWN'], 5.0), positions
+        # Each step waits for the indication it causes, by position in the sequence, so a
+        # fast next change cannot hide it (and a slow stale timeout cannot reorder it).
+        assert p.spin_until(lambda: positions[:2] == expected[:2], WAIT_S), positions
         pub.publish(Float64(data=math.nan))
-        assert p.spin_until(lambda: positions[-1:] == ['FAULT'], 5.0), positions
+        assert p.spin_until(lambda: positions[:3] == expected[:3], WAIT_S), positions
         pub.publish(Float64(data=0.5))
-        assert p.spin_until(lambda: positions[-1:] == ['IN_TRANSIT'], 5.0), positions
-        assert p.spin_until(lambda: positions[-1:] == ['FAULT'], 3.0), positions  # stale
+        assert p.spin_until(lambda: positions[:4] == expected[:4], WAIT_S), positions
+        assert p.spin_until(lambda: positions[:5] == expected, WAIT_S), positions  # stale
         assert node.alive()
-    assert positions == ['FAULT', 'DOWN', 'FAULT', 'IN_TRANSIT', 'FAULT']
+    assert positions == expected
