@@ -568,11 +568,22 @@ def test_port_in_use_one_log_line_and_the_node_goes_on(tmp_path):
     assert 'live view' in lines[0] and 'in use' in lines[0]
 
 
-def test_server_off_by_default(tmp_path):
-    """Without foxglove_port (the `ros2 run` default) the node starts no live view."""
-    with probe() as p, node_process(tmp_path, {}) as node:
+@pytest.mark.parametrize('params', [{}, {'foxglove_port': 0}, {'foxglove_port': "''"}])
+def test_server_off_by_default(tmp_path, params):
+    """Without foxglove_port (the `ros2 run` default), or 0, or empty: no live view."""
+    with probe() as p, node_process(tmp_path, params) as node:
         js = p.subscribe(JointState, 'joint_states')
         assert p.spin_until(lambda: len(js) >= 5, DEADLINE_S), node.output()
         code, _ = node.stop()
     assert code == 0
     assert 'live view' not in node.output()
+
+
+@pytest.mark.parametrize('port', ['70000', 'abc', 'true'])
+def test_bad_port_is_a_start_error(tmp_path, port):
+    """foxglove_port not a port: one line naming the parameter, exit status 2."""
+    with node_process(tmp_path, {'foxglove_port': port}) as node:
+        code = node.process.wait(timeout=DEADLINE_S)
+    assert code == 2, node.output()
+    lines = node.output().strip().splitlines()
+    assert len(lines) == 1 and 'foxglove_port' in lines[0], lines
