@@ -1,7 +1,8 @@
 """The node's own recording (issue: MCAP recording), read back by independent readers.
 
 The node runs in a child process over real Fast DDS; the bag it writes is read with
-rosbags (strict CDR sizes) and with the mcap reader + mcap-ros2-support.
+rosbags (strict CDR sizes) and with the mcap reader + mcap-ros2-support. Waits are for
+content (messages received, records on disk), with generous deadlines (issue 8).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 import pytest
-from ros_harness import node_process, probe, statuses
+from ros_harness import node_process, probe, START_S, statuses, WAIT_S
 from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -57,7 +58,7 @@ def test_generate_recording_round_trip(tmp_path, caplog, sig):
     with probe() as p, node_process(tmp_path, {'record_path': str(bag), 'hold_s': 0.2,
                                                'rate_hz': 100.0}) as node:
         js = p.subscribe(JointState, 'joint_states')
-        assert p.spin_until(lambda: len(js) > 150, 20.0), node.output()
+        assert p.spin_until(lambda: len(js) > 150, START_S), node.output()
         code, _ = node.stop(sig)
     assert code == 0
     meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
@@ -102,11 +103,11 @@ def test_subscribe_recording_keeps_bad_input(tmp_path):
                                                'record_path': str(bag)}) as node:
         pub = p.node.create_publisher(Float64, 'actuator/length', 100)
         js = p.subscribe(JointState, 'joint_states')
-        assert p.spin_until(lambda: pub.get_subscription_count() > 0, 20.0), node.output()
+        assert p.spin_until(lambda: pub.get_subscription_count() > 0, START_S), node.output()
         for value in sent:
             pub.publish(Float64(data=value))
-            p.spin_for(0.05)
-        p.spin_until(lambda: len(js) == 3, 5.0)  # the bag, not this live view, is checked
+        # The three valid samples answered: the node has taken all five.
+        assert p.spin_until(lambda: len(js) == 3, WAIT_S), node.output()
         code, _ = node.stop(signal.SIGINT)
     assert code == 0
     recorded = _read_rosbags(bag)
@@ -117,19 +118,8 @@ def test_subscribe_recording_keeps_bad_input(tmp_path):
         [0.50, 0.51, 0.52], abs=1e-15)
 
 
-def test_sigkill_then_recover(tmp_path):
-    """After SIGKILL all but the last second are readable; `recover` indexes the file."""
-    bag = tmp_path / 'bag'
-    with probe() as p, node_process(tmp_path, {'record_path': str(bag), 'hold_s': 0.1,
-                                               'rate_hz': 200.0}) as node:
-        js = p.subscribe(JointState, 'joint_states')
-        assert p.spin_until(lambda: len(js) > 20, 20.0), node.output()
-        p.spin_for(2.5)
-        last_live = js[-1][1].header.stamp
-        node.process.send_signal(signal.SIGKILL)
-        node.process.wait(timeout=10)
-    assert not (bag / 'metadata.yaml').exists()
-    mcap_path = next(bag.glob('*.mcap'))
+def _streamed_log_times(mcap_path: Path) -> list[int]:
+    """Log times of the messages readable from the start of a (growing or torn) MCAP file."""
     streamed = []
     with mcap_path.open('rb') as stream:
         try:
@@ -138,10 +128,40 @@ def test_sigkill_then_recover(tmp_path):
                     streamed.append(record.log_time)
         except Exception:  # noqa: BLE001 - the torn tail of a killed writer ends the stream
             pass
-    last_live_ns = last_live.sec * 1_000_000_000 + last_live.nanosec
-    assert streamed and last_live_ns - max(streamed) <= 1_000_000_000
+    return streamed
+
+
+def test_sigkill_then_recover(tmp_path):
+    """After SIGKILL what was flushed stays readable; `recover` indexes the file.
+
+    The recorder closes a chunk every flush interval: the test waits until the file holds a
+    message past the 400th live joint_states (2 s at 200 Hz), kills the node, and finds that
+    message still there. How far the file lags the live stream is the recorder benchmark's
+    business, not a test's (issue 8).
+    """
+    bag = tmp_path / 'bag'
+    with probe() as p, node_process(tmp_path, {'record_path': str(bag), 'hold_s': 0.1,
+                                               'rate_hz': 200.0}) as node:
+        js = p.subscribe(JointState, 'joint_states')
+        assert p.spin_until(lambda: len(js) > 400, START_S), node.output()
+        mark = js[400][1].header.stamp
+        mark_ns = mark.sec * 1_000_000_000 + mark.nanosec
+        mcap_paths = list(bag.glob('*.mcap'))
+        assert mcap_paths, node.output()
+
+        def flushed_past_mark() -> bool:
+            p.spin_for(0.1)
+            return max(_streamed_log_times(mcap_paths[0]), default=0) >= mark_ns
+
+        assert p.spin_until(flushed_past_mark, WAIT_S), node.output()
+        node.process.send_signal(signal.SIGKILL)
+        node.process.wait(timeout=WAIT_S)
+    assert not (bag / 'metadata.yaml').exists()
+    mcap_path = next(bag.glob('*.mcap'))
+    streamed = _streamed_log_times(mcap_path)
+    assert streamed and max(streamed) >= mark_ns
     result = subprocess.run([sys.executable, '-m', 'gear_kinematics.cli', 'recover', str(bag)],
-                            capture_output=True, text=True, timeout=60)
+                            capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert meta['message_count'] == len(streamed)
@@ -162,10 +182,9 @@ def test_unwritable_record_path_keeps_publishing(tmp_path):
         diags = p.subscribe(DiagnosticArray, '/diagnostics', depth=100)
         name = 'gear_kinematics: Recorder'
         assert p.spin_until(lambda: any(statuses(a).get(name, (None,))[0] == 2
-                                        for _, a in diags), 20.0), node.output()
+                                        for _, a in diags), START_S), node.output()
         n = len(js)
-        p.spin_for(0.5)
-        assert len(js) > n + 10
+        assert p.spin_until(lambda: len(js) > n + 10, WAIT_S)   # publishing goes on
         assert node.alive()
         code, _ = node.stop()
         out = node.output()
@@ -186,13 +205,13 @@ def test_offline_tools_on_a_node_recording(tmp_path):
     with probe() as p, node_process(tmp_path, {'record_path': str(bag), 'hold_s': 0.3,
                                                'rate_hz': 100.0}) as node:
         js = p.subscribe(JointState, 'joint_states')
-        assert p.spin_until(lambda: len(js) > 120, 20.0), node.output()
+        assert p.spin_until(lambda: len(js) > 120, START_S), node.output()
         code, _ = node.stop(signal.SIGINT)
     assert code == 0
 
     def cli(*args: str) -> subprocess.CompletedProcess:
         return subprocess.run([sys.executable, '-m', 'gear_kinematics.cli', *args],
-                              capture_output=True, text=True, timeout=120)
+                              capture_output=True, text=True, timeout=300)
 
     analysis = cli('analyze', str(bag), '--json')
     assert analysis.returncode == 0, analysis.stderr

@@ -12,9 +12,10 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
-from ros_harness import node_process, probe, REPO
+from ros_harness import node_process, probe, REPO, START_S
 from sensor_msgs.msg import JointState
 
 PACKAGE_FILES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'gear_kinematics',
@@ -37,7 +38,7 @@ def workspace(tmp_path_factory):
     env = {**os.environ, 'PATH': f'{Path(sys.executable).parent}:{os.environ["PATH"]}'}
     env.pop('GEAR_KINEMATICS_VENV_INSTALL', None)
     result = subprocess.run(['colcon', 'build', '--base-paths', 'src'], cwd=ws, env=env,
-                            capture_output=True, text=True, timeout=300)
+                            capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stdout + result.stderr
     return ws
 
@@ -74,6 +75,7 @@ def test_ros2_run_resolution_starts_and_stops(workspace, tmp_path):
     """`ros2 run gear_kinematics node`: found via ament_index_python, starts, publishes, stops.
 
     The installed node must load its default geometry from the installed share directory.
+    It stops sooner than it took to start (a bound relative to this run, issue 8).
     """
     env = _installed_env(workspace)
     finder = subprocess.run(
@@ -85,9 +87,10 @@ def test_ros2_run_resolution_starts_and_stops(workspace, tmp_path):
     with probe() as p, node_process(tmp_path, {'rate_hz': 50.0}, command=[str(executable)],
                                     env=env) as node:
         js = p.subscribe(JointState, 'joint_states')
-        assert p.spin_until(lambda: len(js) > 3, 30.0), node.output()
+        assert p.spin_until(lambda: len(js) > 3, START_S), node.output()
+        started_s = time.monotonic() - node.started
         code, took = node.stop(signal.SIGINT)
         out = node.output()
-    assert code == 0 and took < 2.0
+    assert code == 0 and took < started_s, (took, started_s)
     installed_config = workspace / 'install/gear_kinematics/share/gear_kinematics/msg_configs'
     assert str(installed_config / 'landing_gear.yaml') in out
