@@ -14,8 +14,9 @@ Three measurements, each printed with PASS/FAIL against its target:
 
 The machine this runs on is shared and noisy, so the candidates of a comparison run
 interleaved in the same process, in alternating order, over several rounds; the verdicts
-are ratios of medians (and the scalar median), never a single bare time. The exit status
-is 0 whatever the verdicts.
+are ratios of medians (and the scalar median), never a single bare time. The first line
+printed is the machine's calibration (bench/calibration.py), so that the absolute times can
+be scaled to another machine. The exit status is 0 whatever the verdicts.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ import time
 import timeit
 from typing import Any
 
+from calibration import calibration_line
 import numpy as np
 import numpy.typing as npt
 import pylinkage as pl
@@ -326,6 +328,7 @@ def bench_scalar(g: gk.Geometry) -> tuple[list[str], list[str]]:
 
 def main() -> int:
     """Run the three measurements and print their lines and a README table."""
+    print(calibration_line(), flush=True)
     g = gk.load_geometry()
     print(f'gear_kinematics bench: Python {platform.python_version()}, numpy {np.__version__}, '
           f'pylinkage {pl.__version__}, {os.cpu_count()} CPUs, {platform.machine()}')

@@ -1,14 +1,21 @@
 """The machine's calibration line, printed first by every benchmark.
 
 Benchmarks report ratios measured side by side in one run; this line lets a reader scale the
-few absolute figures to their own machine. The reference is a fixed pure-Python loop (3 M
-additions, the figure quoted in the README: about 0.2 s on a fast machine of this project,
-0.93 s on the slowest seen), best of three so that a burst of load does not set it.
+few absolute figures to their own machine. The reference is a fixed pure-Python loop of 3 M
+additions, best of three so that a burst of load does not set it: 0.08 s on the machine the
+README's figures came from, 0.93 s on the slowest seen (issue 8). The loop's time depends on
+the interpreter as much as on the CPU, so the line names the Python version; it also gives
+the core count and the load average (other work on the machine), and, where the benchmark
+measures it, the p50 of the bare rclpy relay (bench/relay.py), the baseline of the ROS
+figures.
+
+    .venv/bin/python bench/calibration.py
 """
 
 from __future__ import annotations
 
 import os
+import platform
 import time
 
 LOOP_ADDITIONS = 3_000_000
@@ -29,9 +36,9 @@ def python_loop_s(repeat: int = 3) -> float:
 def calibration_line(relay_p50_ms: float | None = None) -> str:
     """The one-line calibration: loop time, load average, and the bare relay's p50 if known."""
     load1, _, _ = os.getloadavg()
-    line = (f'calibration: python loop of {LOOP_ADDITIONS // 1_000_000} M additions '
-            f'{python_loop_s():.3f} s (best of 3), {os.cpu_count()} cores, '
-            f'load average {load1:.2f}')
+    line = (f'calibration: Python {platform.python_version()} loop of '
+            f'{LOOP_ADDITIONS // 1_000_000} M additions {python_loop_s():.3f} s (best of 3), '
+            f'{os.cpu_count()} cores, load average {load1:.2f}')
     if relay_p50_ms is not None:
         line += f', bare rclpy relay p50 {relay_p50_ms:.3f} ms'
     return line
