@@ -317,8 +317,18 @@ class GearKinematicsNode(Node):
         self._record(self._input_topic, data, now_ns)
 
     def _on_input_message(self, data: bytes) -> None:
-        """Subscribe mode under an ordinary executor: one sample per callback."""
-        self.take_inputs([data], time.perf_counter_ns())
+        """Subscribe mode under an executor: this sample and every other one waiting."""
+        entry_ns = time.perf_counter_ns()
+        batch = [data]
+        subscription = self.input_subscription
+        if subscription is not None:
+            take = subscription.handle.take_message
+            while len(batch) < qos.INPUT_DEPTH:
+                taken = take(subscription.msg_type, True)
+                if taken is None:
+                    break
+                batch.append(taken[0])
+        self.take_inputs(batch, entry_ns)
 
     def now_ns(self) -> int:
         """The node's clock, ns: the system clock unless use_sim_time (then /clock)."""
