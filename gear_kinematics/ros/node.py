@@ -661,7 +661,7 @@ class InputLoop:
             input_ready, others = self._wait(timeout_ns)
             if input_ready:
                 entry_ns = time.perf_counter_ns()
-                batch = []
+                batch: list[bytes] = []
                 while len(batch) < qos.INPUT_DEPTH:  # bounded, should input outrun taking
                     taken = take(msg_type, True)
                     if taken is None:
