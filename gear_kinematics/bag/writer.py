@@ -64,6 +64,15 @@ class TopicSpec(NamedTuple):
     qos: Any = None
 
 
+class Attachment(NamedTuple):
+    """A file to attach to the MCAP: its name, media type, bytes and creation time (ns)."""
+
+    name: str
+    media_type: str
+    data: bytes
+    create_time_ns: int
+
+
 class RecorderStats(NamedTuple):
     """A snapshot of a recording.
 
@@ -304,6 +313,9 @@ class Recorder:
         Messages that may wait for the writer thread; more are dropped, not waited for.
     custom_data : Mapping[str, str], optional
         rosbag2's ``custom_data`` of the bag.
+    attachments : sequence of Attachment, optional
+        Files attached to the MCAP (e.g. the geometry the node ran with), written when the
+        file is opened, so that a file cut short still has them.
 
     Raises
     ------
@@ -322,7 +334,8 @@ class Recorder:
     def __init__(self, directory: str | os.PathLike[str], *, topics: Sequence[TopicSpec],
                  compression: str = 'zstd', chunk_size_bytes: int = 1 << 20,
                  flush_interval_s: float = 0.1, queue_size: int = 10_000,
-                 custom_data: Mapping[str, str] | None = None) -> None:
+                 custom_data: Mapping[str, str] | None = None,
+                 attachments: Sequence[Attachment] = ()) -> None:
         self._directory = Path(directory)
         name = Path(os.path.abspath(self._directory)).name or 'bag'
         self._file_path = self._directory / f'{name}_0.mcap'
@@ -342,12 +355,16 @@ class Recorder:
         if custom_data is not None and not all(
                 isinstance(k, str) and isinstance(v, str) for k, v in custom_data.items()):
             raise RecorderError('custom_data must map strings to strings')
+        for attachment in attachments:
+            if not isinstance(attachment, Attachment):
+                raise RecorderError(f'attachments must be Attachment records, got '
+                                    f'{attachment!r}')
         self._queue_size = queue_size
         self._topics, bag_topics = self._prepare(topics)
 
         try:
             stream, mcap = self._open(bag_topics, compression_kind, chunk_size_bytes,
-                                      custom_data)
+                                      custom_data, attachments)
         except Exception as exc:  # the path's fault: told through `error`, never raised
             self._error.set(f'cannot record to {self._directory}: {one_line(exc)}')
             return
@@ -386,7 +403,8 @@ class Recorder:
         return topics, bag_topics
 
     def _open(self, topics: Sequence[BagTopic], compression: Any, chunk_size_bytes: int,
-              custom_data: Mapping[str, str] | None) -> tuple[Any, Writer]:
+              custom_data: Mapping[str, str] | None,
+              attachments: Sequence[Attachment]) -> tuple[Any, Writer]:
         self._directory.mkdir(parents=True, exist_ok=True)
         if any(self._directory.iterdir()):
             raise RecorderError('the directory already holds files (a bag is never '
@@ -412,6 +430,9 @@ class Recorder:
             initial = meta.bag_metadata([BagFile(self._file_path.name, 0, 0, 0)], topics,
                                            custom_data=custom_data)
             mcap.add_metadata(meta.ROSBAG2_METADATA, meta.rosbag2_metadata_record(initial))
+            for attachment in attachments:
+                mcap.add_attachment(attachment.create_time_ns, attachment.create_time_ns,
+                                    attachment.name, attachment.media_type, attachment.data)
             stream.flush()
             os.fsync(stream.fileno())
         except BaseException:

@@ -11,9 +11,9 @@ from typing import Any
 
 from gear_kinematics.bag.metadata import NS_PER_S
 from gear_kinematics.bag.reader import FileRead, READ_STREAMING
-from gear_kinematics.model.config import load_geometry
 from gear_kinematics.model.topology import JOINT_NAMES
 from gear_kinematics.offline.analyze import Analysis, analyze, read_mode
+from gear_kinematics.offline.geometry_source import choose_geometry
 from gear_kinematics.offline.recording import (
     DEG_PER_RAD,
     MM_PER_M,
@@ -57,6 +57,10 @@ def format_analysis(analysis: Analysis) -> str:
     lines = [f'Recording {a.source} ({read_mode(a.files)} read of {len(a.files)} file'
              f'{"s" if len(a.files) != 1 else ""})']
     lines += _read_note(a.files)
+    if a.geometry_source:
+        lines.append(f'  geometry: {a.geometry_source}')
+    if a.namespace:
+        lines.append(f'  namespace: {a.namespace}')
     topics = len(a.messages_per_topic)
     lines.append(f'  {total} messages on {topics} topic{"s" if topics != 1 else ""}:')
     lines += [f'    {topic:<{width}}  {count:>9}' for topic, count in
@@ -116,8 +120,9 @@ def format_analysis(analysis: Analysis) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``gear-kinematics analyze``."""
-    geometry = load_geometry(args.config)
-    analysis = analyze(args.bag, geometry)
+    choice = choose_geometry(args.bag, args.config)
+    analysis = analyze(args.bag, choice.geometry, namespace=args.namespace,
+                       geometry_source=choice.source)
     if args.json:
         print(json.dumps(analysis.json_dict()))
     else:
@@ -134,6 +139,9 @@ def register(sub: Any, config_help: str) -> None:
         'stroke covered, largest deviation of the recorded outputs from the model at the '
         'recorded actuator lengths, the guiding-dyad summary and the time in WARN and ERROR.')
     parser.add_argument('bag', metavar='BAG', help='rosbag2 directory or .mcap file')
-    parser.add_argument('--config', metavar='F', help=config_help)
+    parser.add_argument('--config', metavar='F', help='geometry YAML (default: the one attached '
+                        'to the recording, else the packaged Table 2 landing_gear.yaml)')
+    parser.add_argument('--namespace', metavar='NS', help='the gear to analyse (e.g. '
+                        '/left_gear) when the recording holds several')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     parser.set_defaults(func=run)

@@ -8,7 +8,6 @@ import sys
 from typing import Any
 
 from gear_kinematics.errors import ReferenceDataError
-from gear_kinematics.model.config import load_geometry
 from gear_kinematics.model.topology import MOBILE_JOINTS
 from gear_kinematics.offline.compare import (
     compare_reference,
@@ -19,7 +18,8 @@ from gear_kinematics.offline.compare import (
     PIVOT,
     QuantityComparison,
 )
-from gear_kinematics.offline.reference import read_reference
+from gear_kinematics.offline.geometry_source import choose_geometry
+from gear_kinematics.offline.reference import is_recording, read_reference
 
 
 def _fmt(value: float | None, digits: int) -> str:
@@ -116,8 +116,10 @@ def run(args: argparse.Namespace) -> int:
     """Run ``gear-kinematics compare``."""
     joints = parse_joints(args.joints) if args.joints is not None else None
     offset = parse_velocity_offset(args.velocity_offset)
-    geometry = load_geometry(args.config)
-    table = read_reference(args.reference, geometry)
+    choice = choose_geometry(args.reference if is_recording(args.reference) else None,
+                             args.config)
+    geometry = choice.geometry
+    table = read_reference(args.reference, geometry, namespace=args.namespace)
     comparison = compare_reference(geometry, table, joints=joints,
                                    abs_velocity=args.abs_velocity, velocity_offset=offset)
     if args.json:
@@ -128,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
                 print(f'note: {_excluded_note(name, item, comparison.velocity_offset.offset)}',
                       file=sys.stderr)
     else:
+        print(f'Geometry: {choice.source}')
         print(format_comparison(comparison))
     return 0
 
@@ -141,7 +144,11 @@ def register(sub: Any, config_help: str) -> None:
         'and the local and amplitude-normalised errors of Eqs. 30-33.')
     parser.add_argument('--reference', metavar='F.csv', required=True,
                         help='reference CSV, rosbag2 directory or .mcap file')
-    parser.add_argument('--config', metavar='F', help=config_help)
+    parser.add_argument('--config', metavar='F', help='geometry YAML (default: the one attached '
+                        'to a reference recording, else the packaged Table 2 '
+                        'landing_gear.yaml)')
+    parser.add_argument('--namespace', metavar='NS', help='the gear to compare (e.g. '
+                        '/left_gear) when the reference recording holds several')
     parser.add_argument('--joints', metavar='B,H,F',
                         help='joints to compare (default: B, H and F, those the reference has)')
     parser.add_argument('--abs-velocity', action='store_true',

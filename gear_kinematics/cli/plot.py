@@ -3,26 +3,33 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Any
 
-from gear_kinematics.model.config import load_geometry
 from gear_kinematics.offline.compare import compare_reference
 from gear_kinematics.offline.figures import write_figures
-from gear_kinematics.offline.reference import read_reference, read_reference_bag
+from gear_kinematics.offline.geometry_source import choose_geometry
+from gear_kinematics.offline.reference import is_recording, read_reference, read_reference_bag
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``gear-kinematics plot``."""
-    geometry = load_geometry(args.config)
+    recording = args.bag
+    if recording is None and args.reference is not None and is_recording(args.reference):
+        recording = args.reference
+    choice = choose_geometry(recording, args.config)
+    geometry = choice.geometry
     tables = []
     if args.reference is not None:
-        tables.append(read_reference(args.reference, geometry))
+        tables.append(read_reference(args.reference, geometry, namespace=args.namespace))
     if args.bag is not None:
-        tables.append(read_reference_bag(args.bag, geometry))
+        tables.append(read_reference_bag(args.bag, geometry, namespace=args.namespace))
     # The default joints of compare are B, H and F, those of Figures 13-15.
     comparisons = [compare_reference(geometry, table) for table in tables]
     for path in write_figures(geometry, args.out, comparisons).paths:
         print(path)
+    if recording is not None:  # stdout stays one figure per line
+        print(f'note: geometry: {choice.source}', file=sys.stderr)
     return 0
 
 
@@ -34,7 +41,11 @@ def register(sub: Any, config_help: str) -> None:
         'reference CSV or a recording, Figures 13-15 compare it with the model (joints B, H, '
         'F; velocity offset found automatically, as in compare).')
     parser.add_argument('--out', metavar='DIR', required=True, help='directory of the PNGs')
-    parser.add_argument('--config', metavar='F', help=config_help)
+    parser.add_argument('--config', metavar='F', help='geometry YAML (default: the one attached '
+                        'to the --bag (or --reference) recording, else the packaged Table 2 '
+                        'landing_gear.yaml)')
+    parser.add_argument('--namespace', metavar='NS', help='the gear to draw (e.g. /left_gear) '
+                        'when the recording holds several')
     parser.add_argument('--reference', metavar='F.csv',
                         help='reference CSV (or recording) to compare with the model')
     parser.add_argument('--bag', metavar='BAG', help='recording (rosbag2 directory or .mcap)')

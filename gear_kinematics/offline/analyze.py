@@ -9,6 +9,7 @@ are compared with it (see :func:`analyze_recording`). The report and the command
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+import dataclasses
 from dataclasses import dataclass
 import math
 import os
@@ -107,6 +108,8 @@ class Analysis:
     dyad_levels: LevelTimes | None
     input_levels: LevelTimes | None
     decoding: DecodeStats
+    namespace: str = ''          # the gear's namespace ('' for the root)
+    geometry_source: str = ''    # which geometry the model was evaluated with (for the report)
 
     @property
     def start_time_s(self) -> float:
@@ -167,6 +170,8 @@ class Analysis:
             'input_stale_s': None if inputs is None else inputs.stale_s,
             'decoding': {'bulk': self.decoding.bulk, 'generic': self.decoding.generic,
                          'verified': self.decoding.verified},
+            'namespace': self.namespace or '/',
+            'geometry': self.geometry_source,
         }
 
 
@@ -385,9 +390,17 @@ def _positions_m(solution: Solution, rows: npt.NDArray[np.intp]) -> FloatArray:
     return np.asarray(xy.reshape(rows.size, -1) * M_PER_MM)
 
 
-def analyze(path: str | os.PathLike[str], geometry: Geometry) -> Analysis:
-    """Read the recording at ``path`` and analyse it (:func:`analyze_recording`)."""
-    return analyze_recording(read_recording(path), geometry)
+def analyze(path: str | os.PathLike[str], geometry: Geometry, *,
+            namespace: str | None = None, geometry_source: str = '') -> Analysis:
+    """Read the recording at ``path`` and analyse it (:func:`analyze_recording`).
+
+    ``namespace`` chooses the gear of a recording that holds several
+    (:func:`gear_kinematics.offline.recording.read_recording`); ``geometry_source`` is the
+    report's line saying which geometry ``geometry`` is.
+    """
+    recording = read_recording(path, namespace=namespace)
+    return dataclasses.replace(analyze_recording(recording, geometry),
+                               namespace=recording.namespace, geometry_source=geometry_source)
 
 
 __all__ = [

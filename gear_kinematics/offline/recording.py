@@ -14,6 +14,11 @@ them at once (:class:`gear_kinematics.wire.cdr.BulkTemplate`). Any other payload
 by rosbags' generic CDR decoder, and so are the first and last payloads each template decoded
 in each chunk, whose values must agree exactly with the bulk read (else reading stops with an
 internal error).
+
+Namespaced nodes (``-r __ns:=/left_gear``) publish ``/left_gear/joint_states`` and so on: a
+topic is recognised by its last components, and its namespace is what comes before. A
+recording of one gear is read whatever its namespace; one that holds several gears must be
+read with ``namespace`` naming which.
 """
 
 from __future__ import annotations
@@ -89,6 +94,23 @@ MOTION_COLUMNS = ('vxy', 'axy')
 _Columns = Mapping[str, Mapping[str, _Column]]
 # (column, index in it) -> (byte offset, dtype): what a bulk read of a template extracts.
 _Plan = list[tuple[tuple[str, int], int, str]]
+
+
+def split_topic(topic: str) -> tuple[str, str] | None:
+    """(namespace, analysed topic) of a recorded topic name, or None if it is none of them.
+
+    ``/left_gear/joint_states`` -> ``('/left_gear', 'joint_states')``, ``/joint_states`` ->
+    ``('', 'joint_states')``. ``/diagnostics`` is global: only its root name counts.
+    """
+    bare = topic.lstrip('/')
+    if bare == TOPIC_DIAGNOSTICS:
+        return '', TOPIC_DIAGNOSTICS
+    for role in (TOPIC_LENGTH, TOPIC_JOINT_STATES, TOPIC_JOINTS):
+        if bare == role:
+            return '', role
+        if bare.endswith('/' + role):
+            return '/' + bare[:-len(role) - 1], role
+    return None
 
 
 def _columns(motion: bool) -> _Columns:
@@ -213,11 +235,11 @@ class _Decoder(RecordSink):
         self.columns = columns
         self.schemas: dict[int, Any] = {}
         self.channels: dict[int, Any] = {}
-        self.roles: dict[int, str | None] = {}
+        self.roles: dict[int, tuple[str, str] | None] = {}
         self.counts: dict[int, int] = {}
         self.start_ns: int | None = None
         self.end_ns: int | None = None
-        self.data = {t: _TopicData(t) for t in COLUMNS}
+        self.data: dict[tuple[str, str], _TopicData] = {}  # (namespace, topic)
         self.diagnostics: list[tuple[int, bytes, int]] = []  # log time, payload, channel
         self.templates: dict[tuple[int, int], list[_Template]] = {}
         self.stores: dict[int, Any] = {}
@@ -242,7 +264,7 @@ class _Decoder(RecordSink):
             if role is None:
                 continue
             rows = np.flatnonzero(channel == channel_id)
-            if role == TOPIC_DIAGNOSTICS:
+            if role[1] == TOPIC_DIAGNOSTICS:
                 for r in rows.tolist():
                     a = int(heads.start[r])
                     self.diagnostics.append((int(log_time[r]), batch.buffer[
@@ -253,21 +275,23 @@ class _Decoder(RecordSink):
                 self._decode(role, channel_id, batch.buffer, heads.buffer, heads.start[same],
                              int(payload_size), log_time[same])
 
-    def _role(self, channel_id: int) -> str | None:
+    def _role(self, channel_id: int) -> tuple[str, str] | None:
         if channel_id in self.roles:
             return self.roles[channel_id]
         channel = self.channels.get(channel_id)
         if channel is None:
             raise CorruptRecordError(f'a message on channel {channel_id}, which no record '
                                      'defines')
-        topic = channel.topic.lstrip('/')
-        role = topic if topic in TYPES and topic in self.wanted else None
+        role = split_topic(channel.topic)
+        if role is not None and role[1] not in self.wanted:
+            role = None
         if role is not None:
             schema = self.schemas.get(channel.schema_id)
             type_name = msgdefs.full_type_name(schema.name if schema else '')
-            if type_name != TYPES[role]:
+            if type_name != TYPES[role[1]]:
                 raise AnalysisError(f'{self.path}: topic {channel.topic} has type '
-                                    f'{type_name or "(no schema)"}, expected {TYPES[role]}')
+                                    f'{type_name or "(no schema)"}, expected '
+                                    f'{TYPES[role[1]]}')
             if channel.message_encoding != MESSAGE_ENCODING:
                 raise AnalysisError(f'{self.path}: topic {channel.topic} is encoded as '
                                     f'{channel.message_encoding!r}, expected {MESSAGE_ENCODING}')
@@ -292,7 +316,9 @@ class _Decoder(RecordSink):
     def decode_one(self, channel_id: int, payload: bytes, log_time_ns: int) -> Any:
         """One payload decoded by rosbags; AnalysisError naming the message if it cannot be."""
         channel = self.channels[channel_id]
-        type_name = TYPES[channel.topic.lstrip('/')]
+        role = split_topic(channel.topic)
+        assert role is not None  # only analysed topics are decoded
+        type_name = TYPES[role[1]]
         store = self.store(channel_id)
         try:
             return store.deserialize_cdr(payload, type_name)
@@ -321,9 +347,11 @@ class _Decoder(RecordSink):
         known.append(template)
         return template
 
-    def _decode(self, role: str, channel_id: int, raw: bytes, buf: npt.NDArray[np.uint8],
-                start: npt.NDArray[np.intp], size: int, log_time: IntArray) -> None:
+    def _decode(self, key: tuple[str, str], channel_id: int, raw: bytes,
+                buf: npt.NDArray[np.uint8], start: npt.NDArray[np.intp], size: int,
+                log_time: IntArray) -> None:
         """Decode payloads of one size on one channel: in bulk where a template fits."""
+        role = key[1]
         out = {name: np.full((start.size, col.width), col.fill, dtype=col.dtype)
                for name, col in self.columns[role].items()}
         todo = np.arange(start.size)
@@ -352,7 +380,7 @@ class _Decoder(RecordSink):
             for name, values in _row_from_message(role, msg, self.columns).items():
                 out[name][r] = values
         self.generic += len(generic)
-        self.data[role].add(log_time, out)
+        self.data.setdefault(key, _TopicData(role)).add(log_time, out)
 
     def _bulk(self, template: _Template, buf: npt.NDArray[np.uint8],
               start: npt.NDArray[np.intp], todo: npt.NDArray[np.intp],
@@ -436,10 +464,12 @@ class Recording:
     joints: TopicSeries | None
     diagnostics: tuple[DiagnosticSample, ...]
     decoding: DecodeStats
+    namespace: str = ''
+    namespaces: tuple[str, ...] = ('',)
 
 
 def read_recording(path: str | os.PathLike[str], topics: Collection[str] = tuple(TYPES), *,
-                   motion: bool = False) -> Recording:
+                   motion: bool = False, namespace: str | None = None) -> Recording:
     """Read and decode a recording (see the module docstring for how).
 
     Parameters
@@ -451,6 +481,11 @@ def read_recording(path: str | os.PathLike[str], topics: Collection[str] = tuple
     motion : bool
         Also decode the velocities and accelerations of ``mechanism/joints``
         (:data:`MOTION_COLUMNS`); off, their columns are absent and reading is faster.
+    namespace : str, optional
+        The gear to read, by its namespace (``/left_gear``; ``/`` or ``''`` for the root).
+        Needed when the recording holds the topics of several; with one, it may be left out.
+        With several gears, only statuses named by a fully qualified node name under the
+        namespace (``/left_gear/gk_left: ...``) are taken as that gear's.
 
     Raises
     ------
@@ -458,7 +493,8 @@ def read_recording(path: str | os.PathLike[str], topics: Collection[str] = tuple
         If the path is no readable MCAP recording.
     AnalysisError
         If the recording holds no message at all, or a message of a decoded topic has
-        another type or cannot be decoded.
+        another type or cannot be decoded, or it holds several gears and ``namespace`` does
+        not name one of them.
     """
     wanted = frozenset(topics)
     columns = _columns(motion)
@@ -478,7 +514,11 @@ def read_recording(path: str | os.PathLike[str], topics: Collection[str] = tuple
     if not starts:
         why = '' if all(r.complete for r in reads) else ' (no complete record)'
         raise AnalysisError(f'{path}: the recording holds no message{why}')
-    series = {topic: _concatenate([d.data[topic] for d in decoders], columns[topic])
+    found = sorted({role[0] for d in decoders for role in d.roles.values()
+                    if role is not None and role[1] != TOPIC_DIAGNOSTICS}) or ['']
+    chosen = _choose_namespace(path, found, namespace)
+    series = {topic: _concatenate([d.data[(chosen, topic)] for d in decoders
+                                   if (chosen, topic) in d.data], columns[topic])
               for topic in COLUMNS}
     diagnostics: list[DiagnosticSample] = []
     for decoder in decoders:
@@ -486,13 +526,40 @@ def read_recording(path: str | os.PathLike[str], topics: Collection[str] = tuple
             msg = decoder.decode_one(channel_id, payload, log_time_ns)
             diagnostics.extend(DiagnosticSample(log_time_ns, str(status.name),
                                                 _level(status.level))
-                               for status in msg.status)
+                               for status in msg.status
+                               if len(found) == 1 or _in_namespace(str(status.name), chosen))
     diagnostics.sort(key=lambda d: d.log_time_ns)
     stats = DecodeStats(sum(d.bulk for d in decoders), sum(d.generic for d in decoders),
                         sum(d.verified for d in decoders))
     return Recording(str(path), tuple(reads), dict(sorted(counts.items())), min(starts),
                      max(ends), series[TOPIC_LENGTH], series[TOPIC_JOINT_STATES],
-                     series[TOPIC_JOINTS], tuple(diagnostics), stats)
+                     series[TOPIC_JOINTS], tuple(diagnostics), stats, chosen, tuple(found))
+
+
+def _show(namespace: str) -> str:
+    return namespace or '/'
+
+
+def _choose_namespace(path: str | os.PathLike[str], found: Sequence[str],
+                      namespace: str | None) -> str:
+    """The namespace to read: the one asked for, or the only one there is."""
+    names = ', '.join(_show(ns) for ns in found)
+    if namespace is None:
+        if len(found) > 1:
+            raise AnalysisError(f'{path}: the recording holds {len(found)} gears, in the '
+                                f'namespaces {names}: choose one with --namespace')
+        return found[0]
+    wanted = '/' + namespace.strip('/') if namespace.strip('/') else ''
+    if wanted not in found:
+        raise AnalysisError(f'{path}: no gear in the namespace {_show(wanted)} (the recording '
+                            f'has {names})')
+    return wanted
+
+
+def _in_namespace(status_name: str, namespace: str) -> bool:
+    """Whether a status named by a fully qualified node name belongs to ``namespace``."""
+    node = status_name.split(': ', 1)[0]
+    return node.startswith('/') and node.rsplit('/', 1)[0] == namespace
 
 
 def _decoder_factory(path: Path, wanted: Collection[str], columns: _Columns

@@ -151,7 +151,8 @@ def is_recording(path: str | os.PathLike[str]) -> bool:
     return file.is_dir() or file.suffix.lower() == '.mcap'
 
 
-def read_reference_bag(path: str | os.PathLike[str], geometry: Geometry) -> ReferenceTable:
+def read_reference_bag(path: str | os.PathLike[str], geometry: Geometry, *,
+                       namespace: str | None = None) -> ReferenceTable:
     """Decode a recording of the node into a reference table.
 
     Reads ``mechanism/joints`` (trajectory_msgs/MultiDOFJointTrajectory: joint_names and
@@ -170,6 +171,7 @@ def read_reference_bag(path: str | os.PathLike[str], geometry: Geometry) -> Refe
     ``actuator_ab``, same header stamp in ns) is the config's rate, and only while s keeps
     growing. The node's own recordings hold at the stroke ends and may loop back; those
     samples are not on the paper's law, so they are left out, not compared.
+    ``namespace`` chooses the gear of a recording that holds several.
 
     Raises
     ------
@@ -180,7 +182,7 @@ def read_reference_bag(path: str | os.PathLike[str], geometry: Geometry) -> Refe
     """
     source = Path(path)
     recording = read_recording(source, topics=(TOPIC_LENGTH, TOPIC_JOINT_STATES, TOPIC_JOINTS),
-                               motion=True)
+                               motion=True, namespace=namespace)
     joints = recording.joints
     if joints is None:
         raise ReferenceDataError(f'{source}: no message on {TOPIC_JOINTS}')
@@ -257,8 +259,9 @@ def _magnitude(xy: FloatArray, joint: int) -> FloatArray:
                     dtype=float)
 
 
-def read_reference(path: str | os.PathLike[str], geometry: Geometry) -> ReferenceTable:
-    """Read a reference CSV, rosbag2 directory or .mcap file."""
+def read_reference(path: str | os.PathLike[str], geometry: Geometry, *,
+                   namespace: str | None = None) -> ReferenceTable:
+    """Read a reference CSV, rosbag2 directory or .mcap file (of the gear ``namespace``)."""
     if is_recording(path):
-        return read_reference_bag(path, geometry)
+        return read_reference_bag(path, geometry, namespace=namespace)
     return read_reference_csv(path)
