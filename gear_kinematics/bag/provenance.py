@@ -159,9 +159,14 @@ def _file_records(path: Path) -> _Collector:
 
 
 def _yaml_custom_data(text: str) -> dict[str, str]:
+    """The custom_data of metadata.yaml's text or of the MCAP record's serialized_metadata.
+
+    metadata.yaml wraps the mapping in ``rosbag2_bagfile_information``; the record does not.
+    """
     try:
         data = yaml.safe_load(text)
-        custom = data['rosbag2_bagfile_information'].get('custom_data') or {}
+        data = data.get('rosbag2_bagfile_information', data)
+        custom = data.get('custom_data') or {}
     except (yaml.YAMLError, TypeError, KeyError, AttributeError):
         return {}
     if not isinstance(custom, dict):
