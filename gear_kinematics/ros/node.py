@@ -75,8 +75,10 @@ DIAGNOSTIC_PERIOD_S = 1.0
 STALE_CHECK_PERIOD_S = 0.05
 SPIN_PERIOD_S = 0.1          # longest wait before a signal is noticed
 MAX_PATH_SAMPLES = 100_000   # callback-path durations kept per diagnostic window
-#: Input samples found waiting at one wake-up that are all solved; more: only the newest.
-MAX_BATCH_SOLVED = 32
+#: Input samples found waiting at one wake-up that are all solved (a short stall of the
+#: node, samples that waited for it to start); more: only the newest. The larger, the longer
+#: a stall it rides out without skipping; the smaller, the smaller the lag under overload.
+MAX_BATCH_SOLVED = 16
 
 #: The float parameters and their ranges; an integer given for one is taken as that float.
 FLOAT_RANGES: dict[str, tuple[float, float]] = {
@@ -322,12 +324,7 @@ class GearKinematicsNode(Node):
         batch = [data]
         subscription = self.input_subscription
         if subscription is not None:
-            take = subscription.handle.take_message
-            while len(batch) < qos.INPUT_DEPTH:
-                taken = take(subscription.msg_type, True)
-                if taken is None:
-                    break
-                batch.append(taken[0])
+            batch += take_waiting(subscription, qos.INPUT_DEPTH - 1)
         self.take_inputs(batch, entry_ns)
 
     def now_ns(self) -> int:
@@ -338,11 +335,11 @@ class GearKinematicsNode(Node):
     def take_inputs(self, batch: Sequence[bytes], entry_ns: int) -> None:
         """Handle the input samples taken at once, oldest first: record all, solve some.
 
-        A batch of at most :data:`MAX_BATCH_SOLVED` samples is solved whole; a longer one
-        means the node is behind (input faster than it can solve, or a stall), and only its
-        newest sample is solved: the newest sample wins, the others are recorded but not
-        solved, and the Input overrun status turns WARN. So a lag never builds up: it stays
-        below about MAX_BATCH_SOLVED solves.
+        A batch of at most :data:`MAX_BATCH_SOLVED` samples is solved whole (a short stall,
+        or samples that waited for the node to start). A longer one means the node fell
+        behind (input faster than it can solve): only its newest sample is solved. The
+        newest sample wins, the others are recorded but not solved, and the Input overrun
+        status turns WARN. So no lag builds up: it stays below about MAX_BATCH_SOLVED solves.
 
         Parameters
         ----------
@@ -585,6 +582,23 @@ class GearKinematicsNode(Node):
             self._recorder.close()
 
 
+def take_waiting(subscription: Subscription, limit: int) -> list[bytes]:
+    """Take the raw samples waiting on ``subscription`` (at most ``limit``), oldest first.
+
+    rclpy's ``take_message`` on the subscription's handle, as :func:`rclpy.wait_for_message`
+    uses it.
+    """
+    take = subscription.handle.take_message
+    msg_type = subscription.msg_type
+    batch: list[bytes] = []
+    while len(batch) < limit:  # bounded, should input outrun taking
+        taken = take(msg_type, True)
+        if taken is None:
+            break
+        batch.append(taken[0])
+    return batch
+
+
 class InputLoop:
     """The subscribe-mode spin loop: input samples taken in batches, the rest to an executor.
 
@@ -653,20 +667,12 @@ class InputLoop:
 
     def spin(self, stop: Callable[[], bool], timeout_s: float = SPIN_PERIOD_S) -> None:
         """Run until ``stop()`` is true or the context is shut down."""
-        handle = self._input.handle
-        take = handle.take_message
-        msg_type = self._input.msg_type
         timeout_ns = int(timeout_s * 1e9)
         while not stop() and self._context.ok():
             input_ready, others = self._wait(timeout_ns)
             if input_ready:
                 entry_ns = time.perf_counter_ns()
-                batch: list[bytes] = []
-                while len(batch) < qos.INPUT_DEPTH:  # bounded, should input outrun taking
-                    taken = take(msg_type, True)
-                    if taken is None:
-                        break
-                    batch.append(taken[0])
+                batch = take_waiting(self._input, qos.INPUT_DEPTH)
                 if batch:
                     self._node.take_inputs(batch, entry_ns)
             for _ in range(others):
