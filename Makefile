@@ -39,8 +39,11 @@ test: setup lint
 bench: setup
 	$(PY) bench/bench_solve.py
 	$(PY) bench/bench_node.py --rounds 3 --record
+	$(PY) bench/bench_node.py --capacity
 	$(PY) bench/bench_recorder.py
 	$(PY) bench/bench_analyze.py
+	$(PY) bench/bench_tolerance.py
+	$(PY) bench/bench_foxglove.py
 
 clean:
 	rm -rf build install log .pytest_cache .mypy_cache .ruff_cache
