@@ -5,6 +5,8 @@ without its leading slash (:func:`same_topic`).
 """
 
 INPUT = 'actuator/length'
+#: The stamped input (input_type joint_state): sensor_msgs/JointState with actuator_ab.
+INPUT_JOINT_STATE = 'actuator/joint_states'
 JOINT_STATES = 'joint_states'
 JOINTS = 'mechanism/joints'
 MARKERS = 'mechanism/markers'
