@@ -15,7 +15,7 @@ are left to an ordinary executor.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 import math
 import signal
 import statistics
@@ -25,16 +25,9 @@ import time
 from typing import Any, NamedTuple
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
 import rclpy
-from rclpy.callback_groups import CallbackGroup
-from rclpy.exceptions import InvalidParameterValueException, ParameterException
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
@@ -48,11 +41,12 @@ from visualization_msgs.msg import MarkerArray
 
 from gear_kinematics.errors import AssemblyError, GearKinematicsError, Loop
 from gear_kinematics.model.actuator import ActuatorSample, RateEstimator, StrokeLaw
-from gear_kinematics.model.config import default_config_path, load_geometry
+from gear_kinematics.model.config import load_geometry
 from gear_kinematics.model.kinematics import d2_mm, solve_scalar
 from gear_kinematics.model.topology import MOBILE_JOINTS
 from gear_kinematics.ros import diagnostics as health
-from gear_kinematics.ros import qos
+from gear_kinematics.ros import parameters, qos
+from gear_kinematics.ros.input_loop import InputLoop, SPIN_PERIOD_S, take_waiting, TakenByTheLoop
 from gear_kinematics.ros.markers import MechanismMarkers
 from gear_kinematics.wire import msgdefs, topics
 from gear_kinematics.wire.encode import (
@@ -73,48 +67,11 @@ MARKER_PERIOD_S = 0.1        # markers are decimated to 10 Hz
 _MARKER_PERIOD_NS = int(MARKER_PERIOD_S * 1e9)
 DIAGNOSTIC_PERIOD_S = 1.0
 STALE_CHECK_PERIOD_S = 0.05
-SPIN_PERIOD_S = 0.1          # longest wait before a signal is noticed
 MAX_PATH_SAMPLES = 100_000   # callback-path durations kept per diagnostic window
 #: Input samples found waiting at one wake-up that are all solved (a short stall of the
 #: node, samples that waited for it to start); more: only the newest. The larger, the longer
 #: a stall it rides out without skipping; the smaller, the smaller the lag under overload.
 MAX_BATCH_SOLVED = 16
-
-#: The float parameters and their ranges; an integer given for one is taken as that float.
-FLOAT_RANGES: dict[str, tuple[float, float]] = {
-    'rate_hz': (0.1, 10000.0),
-    'hold_s': (0.0, 3600.0),
-    'input_timeout_s': (0.001, 3600.0),
-    'rate_window_s': (0.001, 10.0),
-}
-
-
-def _descriptor(description: str, *, read_only: bool = False,
-                float_range: str | None = None) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(description=description, read_only=read_only)
-    if float_range is not None:
-        # dynamic_typing lets `-p rate_hz:=200` (an integer) through; _validate_parameters
-        # then holds the value to a number in range, and _coerce_parameters makes later sets
-        # doubles.
-        low, high = FLOAT_RANGES[float_range]
-        descriptor.dynamic_typing = True
-        descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high,
-                                                              step=0.0)]
-    return descriptor
-
-
-class _TakenByTheLoop(CallbackGroup):
-    """The input's callback group: no executor runs it, :class:`InputLoop` takes its samples."""
-
-    def can_execute(self, entity: Any) -> bool:
-        return False
-
-    def beginning_execution(self, entity: Any) -> bool:
-        return False
-
-    def ending_execution(self, entity: Any) -> None:
-        return None
-
 
 class _Window:
     """Input counts over one diagnostic window (wall time), for the Input overrun status."""
@@ -160,9 +117,9 @@ class GearKinematicsNode(Node):
 
     def __init__(self, *, take_input_in_loop: bool = False, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_pre_set_parameters_callback(self._coerce_parameters)
-        self._declare_parameters()
+        self.add_on_set_parameters_callback(parameters.validate)
+        self.add_pre_set_parameters_callback(parameters.coerce)
+        parameters.declare(self)
         self.mode: str = self.get_parameter('mode').value
         self.geometry = load_geometry(self.get_parameter('config').value)
         self._limits = health.limits(self.geometry)
@@ -217,7 +174,7 @@ class GearKinematicsNode(Node):
             self._input_qos = qos.input_qos(self.get_parameter('input_best_effort').value)
             self.input_subscription = self.create_subscription(
                 Float64, topics.INPUT, self._on_input_message, self._input_qos, raw=True,
-                callback_group=_TakenByTheLoop() if take_input_in_loop else None)
+                callback_group=TakenByTheLoop() if take_input_in_loop else None)
             self._input_topic = self.input_subscription.topic_name
             self._set_status(health.stale_input_status(self.geometry, None,
                                                        self.input_timeout_s))
@@ -234,58 +191,6 @@ class GearKinematicsNode(Node):
 
     def _float(self, name: str) -> float:
         return float(self.get_parameter(name).value)
-
-    def _declare_parameters(self) -> None:
-        self.declare_parameter('mode', 'generate', _descriptor(
-            'generate: the node runs the stroke law itself; subscribe: it follows '
-            f'{topics.INPUT} (std_msgs/Float64, m)', read_only=True))
-        self.declare_parameter('config', str(default_config_path()), _descriptor(
-            'geometry YAML file (mm, deg)', read_only=True))
-        self.declare_parameter('rate_hz', 100.0, _descriptor(
-            'publish rate in generate mode, Hz', read_only=True, float_range='rate_hz'))
-        self.declare_parameter('hold_s', 1.0, _descriptor(
-            'time held at each end of the stroke before moving, s', float_range='hold_s'))
-        self.declare_parameter('loop', False, _descriptor(
-            'generate mode: repeat retract/extend cycles instead of one stroke and hold'))
-        self.declare_parameter('frame_id', 'gear_base', _descriptor(
-            'frame of the Cartesian outputs and markers (the plane XOY of the paper)'))
-        self.declare_parameter('record_path', '', _descriptor(
-            'directory to record to (rosbag2 MCAP); empty: no recording', read_only=True))
-        self.declare_parameter('input_timeout_s', 0.5, _descriptor(
-            'subscribe mode: input older than this is stale, s', float_range='input_timeout_s'))
-        self.declare_parameter('input_best_effort', False, _descriptor(
-            'subscribe mode: best-effort input QoS instead of reliable', read_only=True))
-        self.declare_parameter('rate_window_s', 0.05, _descriptor(
-            'subscribe mode: window of the least-squares rate estimator, s', read_only=True,
-            float_range='rate_window_s'))
-        mode = self.get_parameter('mode').value
-        if mode not in ('generate', 'subscribe'):
-            raise InvalidParameterValueException('mode', mode,
-                                                 "expected 'generate' or 'subscribe'")
-
-    @staticmethod
-    def _coerce_parameters(params: list[Parameter]) -> list[Parameter]:
-        """An integer set for a float parameter becomes that float (a double)."""
-        return [Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
-                if p.name in FLOAT_RANGES and p.type_ == Parameter.Type.INTEGER else p
-                for p in params]
-
-    @staticmethod
-    def _validate_parameters(params: list[Parameter]) -> SetParametersResult:
-        """Refuse, with a reason, what the descriptors alone let through."""
-        for param in params:
-            if param.name == 'frame_id' and not param.value:
-                return SetParametersResult(successful=False, reason='frame_id must not be empty')
-            if param.name in FLOAT_RANGES:
-                low, high = FLOAT_RANGES[param.name]
-                value = param.value
-                if param.type_ not in (Parameter.Type.DOUBLE, Parameter.Type.INTEGER) \
-                        or not low <= value <= high:
-                    return SetParametersResult(
-                        successful=False,
-                        reason=f'{param.name} must be a number in [{low:g}, {high:g}], '
-                               f'got {value!r}')
-        return SetParametersResult(successful=True)
 
     def _apply_parameters(self, params: list[Parameter]) -> None:
         for param in params:
@@ -582,103 +487,6 @@ class GearKinematicsNode(Node):
             self._recorder.close()
 
 
-def take_waiting(subscription: Subscription, limit: int) -> list[bytes]:
-    """Take the raw samples waiting on ``subscription`` (at most ``limit``), oldest first.
-
-    rclpy's ``take_message`` on the subscription's handle, as :func:`rclpy.wait_for_message`
-    uses it.
-    """
-    take = subscription.handle.take_message
-    msg_type = subscription.msg_type
-    batch: list[bytes] = []
-    while len(batch) < limit:  # bounded, should input outrun taking
-        taken = take(msg_type, True)
-        if taken is None:
-            break
-        batch.append(taken[0])
-    return batch
-
-
-class InputLoop:
-    """The subscribe-mode spin loop: input samples taken in batches, the rest to an executor.
-
-    One wait set holds the input subscription and every other subscription, timer, service
-    and client of the node. When it wakes, the loop takes every input sample waiting (rclpy's
-    ``take_message``, as :func:`rclpy.wait_for_message` does) and hands them to
-    :meth:`GearKinematicsNode.take_inputs`, which solves them (or the newest); anything else
-    that is ready is run by ``executor.spin_once(timeout_sec=0)``, once per ready entity.
-    This skips the executor's per-message cost (it rebuilds its wait set and a task for every
-    callback) on the per-sample path, and keeps timers and parameter services on the
-    executor.
-
-    Parameters
-    ----------
-    node : GearKinematicsNode
-        Made with ``take_input_in_loop=True`` (no executor takes its input).
-    executor : rclpy executor
-        The node's executor, for everything but the input.
-    """
-
-    def __init__(self, node: GearKinematicsNode, executor: SingleThreadedExecutor) -> None:
-        if node.input_subscription is None:
-            raise ValueError('InputLoop needs a node in subscribe mode')
-        self._node = node
-        self._executor = executor
-        self._input = node.input_subscription
-        self._context = node.context
-        self._wait_set: Any = None
-        self._capacity: tuple[int, ...] = ()
-
-    def _wait(self, timeout_ns: int) -> tuple[bool, int]:
-        """Wait; return whether input is ready and how many other entities are."""
-        node = self._node
-        subscriptions = [s for s in node.subscriptions if s is not self._input]
-        timers = list(node.timers)
-        services = list(node.services)
-        clients = list(node.clients)
-        guards = list(node.guards)
-        capacity = (len(subscriptions) + 1, len(guards), len(timers), len(clients),
-                    len(services))
-        if capacity != self._capacity:  # e.g. use_sim_time set later adds /clock
-            self._wait_set = _rclpy.WaitSet(*capacity, 0, self._context.handle)
-            self._capacity = capacity
-        wait_set = self._wait_set
-        wait_set.clear_entities()
-        input_handle = self._input.handle
-        wait_set.add_subscription(input_handle)
-        for subscription in subscriptions:
-            wait_set.add_subscription(subscription.handle)
-        for timer in timers:
-            wait_set.add_timer(timer.handle)
-        for service in services:
-            wait_set.add_service(service.handle)
-        for client in clients:
-            wait_set.add_client(client.handle)
-        for guard in guards:
-            wait_set.add_guard_condition(guard.handle)
-        wait_set.wait(timeout_ns)
-        ready = wait_set.get_ready_entities('subscription')
-        input_ready = input_handle.pointer in ready
-        others = (len(ready) - input_ready + len(wait_set.get_ready_entities('timer'))
-                  + len(wait_set.get_ready_entities('service'))
-                  + len(wait_set.get_ready_entities('client'))
-                  + len(wait_set.get_ready_entities('guard_condition')))
-        return input_ready, others
-
-    def spin(self, stop: Callable[[], bool], timeout_s: float = SPIN_PERIOD_S) -> None:
-        """Run until ``stop()`` is true or the context is shut down."""
-        timeout_ns = int(timeout_s * 1e9)
-        while not stop() and self._context.ok():
-            input_ready, others = self._wait(timeout_ns)
-            if input_ready:
-                entry_ns = time.perf_counter_ns()
-                batch = take_waiting(self._input, qos.INPUT_DEPTH)
-                if batch:
-                    self._node.take_inputs(batch, entry_ns)
-            for _ in range(others):
-                self._executor.spin_once(timeout_sec=0.0)
-
-
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT or SIGTERM; returns the process exit code.
 
@@ -700,7 +508,7 @@ def main(args: list[str] | None = None) -> int:
     executor.add_node(node)
     try:
         if node.input_subscription is not None:
-            InputLoop(node, executor).spin(stop.is_set)
+            InputLoop(node, executor, limit=qos.INPUT_DEPTH).spin(stop.is_set)
         else:
             while not stop.is_set():
                 executor.spin_once(timeout_sec=SPIN_PERIOD_S)

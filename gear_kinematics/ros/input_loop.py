@@ -1,0 +1,144 @@
+"""The subscribe-mode spin loop: the node's input taken in batches, the rest to an executor.
+
+rclpy's executors pay, per message, for rebuilding their wait set and a task around each
+callback; at kHz input rates that is most of a process's CPU. :class:`InputLoop` waits on one
+wait set holding the input and the node's other entities, takes every input sample waiting
+itself, and runs the executor only when something else (a timer, a parameter service) is
+ready. Public rclpy calls only: the ``WaitSet``, ``take_message`` and ``get_ready_entities``
+that :func:`rclpy.wait_for_message` uses, a :class:`~rclpy.callback_groups.CallbackGroup`
+subclass, and ``spin_once``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+import time
+from typing import Any
+
+from rclpy.callback_groups import CallbackGroup
+from rclpy.executors import Executor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.subscription import Subscription
+
+#: Longest wait, s: how soon a stop request (a signal's flag) is noticed.
+SPIN_PERIOD_S = 0.1
+
+
+class TakenByTheLoop(CallbackGroup):
+    """The input's callback group: no executor runs it, :class:`InputLoop` takes its samples."""
+
+    def can_execute(self, entity: Any) -> bool:
+        """Never: no executor waits on or runs the input."""
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        """Never starts an execution."""
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        """Nothing to end."""
+        return None
+
+
+
+def take_waiting(subscription: Subscription, limit: int) -> list[bytes]:
+    """Take the raw samples waiting on ``subscription`` (at most ``limit``), oldest first.
+
+    rclpy's ``take_message`` on the subscription's handle, as :func:`rclpy.wait_for_message`
+    uses it.
+    """
+    take = subscription.handle.take_message
+    msg_type = subscription.msg_type
+    batch: list[bytes] = []
+    while len(batch) < limit:  # bounded, should input outrun taking
+        taken = take(msg_type, True)
+        if taken is None:
+            break
+        batch.append(taken[0])
+    return batch
+
+
+class InputLoop:
+    """The subscribe-mode spin loop: input samples taken in batches, the rest to an executor.
+
+    One wait set holds the input subscription and every other subscription, timer, service
+    and client of the node. When it wakes, the loop takes every input sample waiting (rclpy's
+    ``take_message``, as :func:`rclpy.wait_for_message` does) and hands them to
+    the node's ``take_inputs``, which solves them (or the newest); anything else that is
+    ready is run by ``executor.spin_once(timeout_sec=0)``, once per ready entity.
+    This skips the executor's per-message cost (it rebuilds its wait set and a task for every
+    callback) on the per-sample path, and keeps timers and parameter services on the
+    executor.
+
+    Parameters
+    ----------
+    node : rclpy Node
+        With ``input_subscription`` (in a :class:`TakenByTheLoop` group, so that no executor
+        takes it) and ``take_inputs(batch, entry_ns)``:
+        :class:`~gear_kinematics.ros.node.GearKinematicsNode` made with
+        ``take_input_in_loop=True``.
+    executor : rclpy executor
+        The node's executor, for everything but the input.
+    limit : int
+        Most input samples taken at one wake-up (the input queue's depth).
+    """
+
+    def __init__(self, node: Any, executor: Executor, *, limit: int = 1000) -> None:
+        if node.input_subscription is None:
+            raise ValueError('InputLoop needs a node in subscribe mode')
+        self._node = node
+        self._limit = limit
+        self._executor = executor
+        self._input = node.input_subscription
+        self._context = node.context
+        self._wait_set: Any = None
+        self._capacity: tuple[int, ...] = ()
+
+    def _wait(self, timeout_ns: int) -> tuple[bool, int]:
+        """Wait; return whether input is ready and how many other entities are."""
+        node = self._node
+        subscriptions = [s for s in node.subscriptions if s is not self._input]
+        timers = list(node.timers)
+        services = list(node.services)
+        clients = list(node.clients)
+        guards = list(node.guards)
+        capacity = (len(subscriptions) + 1, len(guards), len(timers), len(clients),
+                    len(services))
+        if capacity != self._capacity:  # e.g. use_sim_time set later adds /clock
+            self._wait_set = _rclpy.WaitSet(*capacity, 0, self._context.handle)
+            self._capacity = capacity
+        wait_set = self._wait_set
+        wait_set.clear_entities()
+        input_handle = self._input.handle
+        wait_set.add_subscription(input_handle)
+        for subscription in subscriptions:
+            wait_set.add_subscription(subscription.handle)
+        for timer in timers:
+            wait_set.add_timer(timer.handle)
+        for service in services:
+            wait_set.add_service(service.handle)
+        for client in clients:
+            wait_set.add_client(client.handle)
+        for guard in guards:
+            wait_set.add_guard_condition(guard.handle)
+        wait_set.wait(timeout_ns)
+        ready = wait_set.get_ready_entities('subscription')
+        input_ready = input_handle.pointer in ready
+        others = (len(ready) - input_ready + len(wait_set.get_ready_entities('timer'))
+                  + len(wait_set.get_ready_entities('service'))
+                  + len(wait_set.get_ready_entities('client'))
+                  + len(wait_set.get_ready_entities('guard_condition')))
+        return input_ready, others
+
+    def spin(self, stop: Callable[[], bool], timeout_s: float = SPIN_PERIOD_S) -> None:
+        """Run until ``stop()`` is true or the context is shut down."""
+        timeout_ns = int(timeout_s * 1e9)
+        while not stop() and self._context.ok():
+            input_ready, others = self._wait(timeout_ns)
+            if input_ready:
+                entry_ns = time.perf_counter_ns()
+                batch = take_waiting(self._input, self._limit)
+                if batch:
+                    self._node.take_inputs(batch, entry_ns)
+            for _ in range(others):
+                self._executor.spin_once(timeout_sec=0.0)

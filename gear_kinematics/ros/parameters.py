@@ -1,0 +1,93 @@
+"""The node's parameters: declarations with descriptors, ranges, validation, coercion.
+
+The float parameters (:data:`FLOAT_RANGES`) are declared with ``dynamic_typing``, so that
+`-p rate_hz:=200` (an integer) is accepted through rclpy's public API; :func:`validate` (an
+on-set callback, so it also checks the values given at start) holds every one to a number in
+its range, and :func:`coerce` (a pre-set callback) turns an integer set at run time into a
+double. rclpy's private parameter overrides are never touched.
+"""
+
+from __future__ import annotations
+
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from gear_kinematics.model.config import default_config_path
+from gear_kinematics.wire import topics
+
+#: The float parameters and their ranges; an integer given for one is taken as that float.
+FLOAT_RANGES: dict[str, tuple[float, float]] = {
+    'rate_hz': (0.1, 10000.0),
+    'hold_s': (0.0, 3600.0),
+    'input_timeout_s': (0.001, 3600.0),
+    'rate_window_s': (0.001, 10.0),
+}
+
+
+def _descriptor(description: str, *, read_only: bool = False,
+                float_range: str | None = None) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    if float_range is not None:
+        # dynamic_typing lets `-p rate_hz:=200` (an integer) through; validate() then holds
+        # the value to a number in range, and coerce() makes later sets doubles.
+        low, high = FLOAT_RANGES[float_range]
+        descriptor.dynamic_typing = True
+        descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high,
+                                                              step=0.0)]
+    return descriptor
+
+
+def declare(node: Node) -> None:
+    """Declare every parameter of the node; raises ParameterException for a bad one."""
+    node.declare_parameter('mode', 'generate', _descriptor(
+        'generate: the node runs the stroke law itself; subscribe: it follows '
+        f'{topics.INPUT} (std_msgs/Float64, m)', read_only=True))
+    node.declare_parameter('config', str(default_config_path()), _descriptor(
+        'geometry YAML file (mm, deg)', read_only=True))
+    node.declare_parameter('rate_hz', 100.0, _descriptor(
+        'publish rate in generate mode, Hz', read_only=True, float_range='rate_hz'))
+    node.declare_parameter('hold_s', 1.0, _descriptor(
+        'time held at each end of the stroke before moving, s', float_range='hold_s'))
+    node.declare_parameter('loop', False, _descriptor(
+        'generate mode: repeat retract/extend cycles instead of one stroke and hold'))
+    node.declare_parameter('frame_id', 'gear_base', _descriptor(
+        'frame of the Cartesian outputs and markers (the plane XOY of the paper)'))
+    node.declare_parameter('record_path', '', _descriptor(
+        'directory to record to (rosbag2 MCAP); empty: no recording', read_only=True))
+    node.declare_parameter('input_timeout_s', 0.5, _descriptor(
+        'subscribe mode: input older than this is stale, s', float_range='input_timeout_s'))
+    node.declare_parameter('input_best_effort', False, _descriptor(
+        'subscribe mode: best-effort input QoS instead of reliable', read_only=True))
+    node.declare_parameter('rate_window_s', 0.05, _descriptor(
+        'subscribe mode: window of the least-squares rate estimator, s', read_only=True,
+        float_range='rate_window_s'))
+    mode = node.get_parameter('mode').value
+    if mode not in ('generate', 'subscribe'):
+        raise InvalidParameterValueException('mode', mode,
+                                             "expected 'generate' or 'subscribe'")
+
+
+def coerce(params: list[Parameter]) -> list[Parameter]:
+    """An integer set for a float parameter becomes that float (a double)."""
+    return [Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+            if p.name in FLOAT_RANGES and p.type_ == Parameter.Type.INTEGER else p
+            for p in params]
+
+
+def validate(params: list[Parameter]) -> SetParametersResult:
+    """Refuse, with a reason, what the descriptors alone let through."""
+    for param in params:
+        if param.name == 'frame_id' and not param.value:
+            return SetParametersResult(successful=False, reason='frame_id must not be empty')
+        if param.name in FLOAT_RANGES:
+            low, high = FLOAT_RANGES[param.name]
+            value = param.value
+            if param.type_ not in (Parameter.Type.DOUBLE, Parameter.Type.INTEGER) \
+                    or not low <= value <= high:
+                return SetParametersResult(
+                    successful=False,
+                    reason=f'{param.name} must be a number in [{low:g}, {high:g}], '
+                           f'got {value!r}')
+    return SetParametersResult(successful=True)
