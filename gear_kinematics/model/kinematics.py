@@ -175,13 +175,19 @@ class _ScalarOps:
     def block(k: SolverConstants, cb: float, sb: float, bd: float, bdd: float
               ) -> tuple[list[tuple[float, float]], ...]:
         bd2 = bd * bd
-        pos, vel, acc = [], [], []
+        nbd = -bd
+        nbdd = -bdd
+        cx, cy = k.cx, k.cy
+        pos: list[tuple[float, float]] = []
+        vel: list[tuple[float, float]] = []
+        acc: list[tuple[float, float]] = []
+        add_pos, add_vel, add_acc = pos.append, vel.append, acc.append
         for ox, oy in k.offsets:
             rx = ox * cb - oy * sb
             ry = ox * sb + oy * cb
-            pos.append((k.cx + rx, k.cy + ry))
-            vel.append((-bd * ry, bd * rx))
-            acc.append((-bdd * ry - bd2 * rx, bdd * rx - bd2 * ry))
+            add_pos((cx + rx, cy + ry))
+            add_vel((nbd * ry, bd * rx))
+            add_acc((nbdd * ry - bd2 * rx, bdd * rx - bd2 * ry))
         return pos, vel, acc
 
     @staticmethod
