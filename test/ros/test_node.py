@@ -237,16 +237,39 @@ def test_generate_mode_dyad_warn_at_wheel_down_then_ok(tmp_path):
     """Generate mode: WARN at wheel-down, OK once the gamma_min criterion holds.
 
     At wheel-down mu_H = 163.9 deg > 145 deg (Section 3.4); the criterion holds after the
-    first 0.168 s of the stroke.
+    first 0.168 s of the stroke. The node runs on /clock, which the probe starts only once it
+    hears the node: the law cannot run ahead of a probe that is slow to discover it.
     """
-    with probe() as p, node_process(tmp_path, {'hold_s': 1.5, 'rate_hz': 100.0}) as node:
+    from rosgraph_msgs.msg import Clock
+    params = {'use_sim_time': True, 'hold_s': 1.5, 'rate_hz': 100.0}
+    with probe() as p, node_process(tmp_path, params) as node:
+        clock_pub = p.node.create_publisher(Clock, '/clock', 10)
         diags = p.subscribe(DiagnosticArray, '/diagnostics', depth=100)
-        assert p.spin_until(lambda: any(_level(a, DYAD) == WARN for _, a in diags),
-                            START_S), node.output()
+        assert p.spin_until(lambda: clock_pub.get_subscription_count() > 0
+                            and p.node.count_publishers('/diagnostics') > 0, START_S), \
+            node.output()
+        sim_ns = 1_000_000_000
+
+        def drive_until(condition, sim_limit_s: float) -> None:
+            """Tick /clock, 50 ms of sim time at a time, until ``condition()``."""
+            nonlocal sim_ns
+            limit_ns = sim_ns + int(sim_limit_s * 1e9)
+            while not condition():
+                assert sim_ns < limit_ns, [statuses(a).get(DYAD) for _, a in diags]
+                sim_ns = _drive_clock(p, clock_pub, sim_ns, 0.05, real_step_s=0.005)
+
+        def warned() -> bool:
+            return any(_level(a, DYAD) == WARN for _, a in diags)
+
+        # The 1.5 s hold at s0, with /clock held inside it while waiting for the WARN: sent
+        # on the first sample, and again in the 1 Hz array (sim 2 s, 1 s into the hold).
+        sim_ns = _drive_clock(p, clock_pub, sim_ns, 0.5, real_step_s=0.005)
+        if not p.spin_until(warned, WAIT_S / 2):
+            sim_ns = _drive_clock(p, clock_pub, sim_ns, 0.7, real_step_s=0.005)
+            assert p.spin_until(warned, WAIT_S), [statuses(a).get(DYAD) for _, a in diags]
         # Not every array carries every status: look for the one with that name.
         warned_at = next(i for i, (_, a) in enumerate(diags) if _level(a, DYAD) == WARN)
-        assert p.spin_until(lambda: any(_level(a, DYAD) == OK for _, a in diags[warned_at:]),
-                            WAIT_S), [_level(a, DYAD) for _, a in diags]
+        drive_until(lambda: any(_level(a, DYAD) == OK for _, a in diags[warned_at:]), 10.0)
         warn = statuses(diags[warned_at][1])[DYAD]
         assert math.degrees(float(warn[2]['mu_H_rad'])) == pytest.approx(163.9, abs=0.05)
         for _, arr in diags:
