@@ -419,9 +419,8 @@ def test_parameter_updates_validated(tmp_path):
             assert result.reason, name
         assert 'frame_id must not be empty' in refused['frame_id'].reason
         assert set_one('frame_id', 'fuselage').successful
-        n = len(js)
-        assert p.spin_until(lambda: js[-1][1].header.frame_id == 'fuselage', WAIT_S)
-        frames = [m.header.frame_id for _, m in js[n:]]
+        assert p.spin_until(lambda: js and js[-1][1].header.frame_id == 'fuselage', WAIT_S)
+        frames = [m.header.frame_id for _, m in js]
         # Once changed, it stays: no message after the first 'fuselage' has the old frame.
         assert set(frames[frames.index('fuselage'):]) == {'fuselage'}
 
