@@ -53,6 +53,11 @@ def _checks(report: dict) -> dict[str, dict]:
     return {c['name']: c for c in report['checks']}
 
 
+def _failed(report: dict, err: str) -> list[dict] | str:
+    """What to show when a run should have passed: its failed checks, or its stderr."""
+    return [c for c in report.get('checks', []) if not c['passed']] or err
+
+
 def _assert_latency_reported(report: dict, bound_ms: float) -> None:
     """The JSON report carries the measured p50, p99, max and the bound used."""
     stats = report['stats']
@@ -67,7 +72,7 @@ def test_rig_passes_with_noise(tmp_path):
     """With LVDT noise the rig passes every check and sees the full indication cycle."""
     code, report, err = _rig(tmp_path, '--noise-mm', '0.05', '--seed', '1',
                              '--max-latency-ms', UNMISSABLE_MS)
-    assert code == 0, (report, err)
+    assert code == 0, _failed(report, err)
     assert report['passed'] and report['stats']['full_cycle_seen']
     checks = _checks(report)
     assert set(checks) >= {'indication_sequence', 'all_finite', 'every_sample_answered',
@@ -85,7 +90,7 @@ def test_rig_passes_with_dropouts(tmp_path):
     """With dropouts longer than input_timeout_s the input goes STALE and the rig passes."""
     code, report, err = _rig(tmp_path, '--noise-mm', '0.02', '--dropout', '0.01',
                              '--seed', '3', '--max-latency-ms', UNMISSABLE_MS)
-    assert code == 0, (report, err)
+    assert code == 0, _failed(report, err)
     assert report['stats']['dropouts'] >= 1
     stale = _checks(report)['stale_during_dropouts']
     assert stale['passed'] and not stale['detail'].startswith('0 of')
