@@ -1,11 +1,14 @@
 """The rig's mock actuator: actuator/length as an LVDT would send it, from its own thread.
 
 The whole sample plan (law times, noisy lengths, dropouts) is drawn before the run from the
-seed, so a run's input does not depend on how fast the machine is. A thread publishes the
-plan paced by the monotonic clock, as ``bench/bench_node.py`` does: the rig's monitor never
-delays a sample, and a thread that wakes late publishes the late samples at once. Each sample
-is stamped on the system clock just before it is published, the clock of the middleware's
-stamps the monitor compares it with.
+seed, so a run's input does not depend on how fast the machine is. Each length carries a tag,
+:data:`TAG_STEP_M` times its index on the sample grid (at most 20 nm in a default run, far
+below any tolerance of the node), so that every answer names its sample, in a hold too.
+
+A thread publishes the plan paced by the monotonic clock, as ``bench/bench_node.py`` does:
+the rig's monitor never delays a sample, and a thread that wakes late publishes the late
+samples at once. Each sample is stamped on the system clock just before it is published, the
+clock of the middleware's stamps the monitor compares it with.
 """
 
 from __future__ import annotations
@@ -18,6 +21,9 @@ from typing import Any, NamedTuple
 
 from gear_kinematics.model.actuator import StrokeLaw
 from gear_kinematics.wire.si import M_PER_MM
+
+TAG_STEP_M = 1e-11          # the tag step; answers are matched to within a tenth of it
+MATCH_TOLERANCE_M = 1e-12
 
 
 class PlannedSample(NamedTuple):
@@ -32,6 +38,24 @@ class SamplePlan(NamedTuple):
 
     samples: tuple[PlannedSample, ...]
     dropouts_s: tuple[tuple[float, float], ...]
+
+
+def match_answers(samples: Sequence[PlannedSample], answered_m: Sequence[float]
+                  ) -> list[int | None]:
+    """The index of the sample each answer is at, in order; None where an answer fits none.
+
+    A node may leave samples unanswered (behind, it solves the newest), never reorder them, so
+    each answer is looked for from just after the previous match on.
+    """
+    out: list[int | None] = []
+    next_i = 0
+    for s_m in answered_m:
+        found = next((i for i in range(next_i, len(samples))
+                      if abs(samples[i].s_m - s_m) <= MATCH_TOLERANCE_M), None)
+        out.append(found)
+        if found is not None:
+            next_i = found + 1
+    return out
 
 
 def plan_samples(law: StrokeLaw, *, duration_s: float, rate_hz: float, noise_mm: float,
@@ -58,7 +82,8 @@ def plan_samples(law: StrokeLaw, *, duration_s: float, rate_hz: float, noise_mm:
     Returns
     -------
     SamplePlan
-        The samples to send, in order, and the dropout intervals.
+        The samples to send, in order, and the dropout intervals. The lengths are the law's,
+        plus the noise, plus the tag ``i * TAG_STEP_M`` of grid index ``i``.
     """
     rng = random.Random(seed)
     samples: list[PlannedSample] = []
@@ -72,7 +97,7 @@ def plan_samples(law: StrokeLaw, *, duration_s: float, rate_hz: float, noise_mm:
             dropouts.append((t_s, dropout_until_s))
         if t_s >= dropout_until_s:
             s_mm = law.sample(t_s).s_mm + rng.gauss(0.0, noise_mm)
-            samples.append(PlannedSample(t_s, s_mm * M_PER_MM))
+            samples.append(PlannedSample(t_s, s_mm * M_PER_MM + i * TAG_STEP_M))
     return SamplePlan(tuple(samples), tuple(dropouts))
 
 

@@ -32,7 +32,13 @@ from gear_kinematics.errors import GearKinematicsError
 from gear_kinematics.model.actuator import StrokeLaw
 from gear_kinematics.model.config import default_config_path, load_geometry
 from gear_kinematics.model.geometry import Geometry
-from gear_kinematics.rig.mock_actuator import MockActuator, plan_samples, SamplePlan
+from gear_kinematics.rig.mock_actuator import (
+    match_answers,
+    MATCH_TOLERANCE_M,
+    MockActuator,
+    plan_samples,
+    SamplePlan,
+)
 from gear_kinematics.rig.monitor import Decoded, Monitor
 from gear_kinematics.ros import diagnostics as health
 from gear_kinematics.wire import topics
@@ -257,7 +263,7 @@ class _Answers:
         seen = len(self.to_primes) + len(self.to_plan)
         for d in self._monitor.decoded(topics.JOINT_STATES, start=seen):
             s_m = d.msg.position[0]
-            primed = any(abs(s_m - p) <= 1e-12 for p in self._primes_m)
+            primed = any(abs(s_m - p) <= MATCH_TOLERANCE_M for p in self._primes_m)
             (self.to_primes if primed else self.to_plan).append(d)
 
 
@@ -337,10 +343,8 @@ def _judge(report: RigReport, geometry: Geometry, law: StrokeLaw, options: RigOp
                         f'mechanism/joints, {bad} non-finite'))
 
     # joint_states answers every sample, in order, at the sample's length.
-    def same(d: Decoded, s_m: float) -> bool:
-        return bool(abs(d.msg.position[0] - s_m) <= 1e-12)
-
-    matched = sum(1 for s, d in zip(samples, run.answers, strict=False) if same(d, s.s_m))
+    which = match_answers(samples, [d.msg.position[0] for d in run.answers])
+    matched = sum(1 for i in which if i is not None)
     answered = len(run.answers) == len(samples) == matched
     checks.append(Check('every_sample_answered', answered,
                         f'{len(samples)} samples sent, {len(run.answers)} answered, '
@@ -377,7 +381,8 @@ def _judge(report: RigReport, geometry: Geometry, law: StrokeLaw, options: RigOp
     report.stats.update(samples_sent=len(samples), joint_states=len(run.answers),
                         dropouts=len(run.plan.dropouts_s), input_gaps=len(gaps),
                         gear_positions=[d.msg.data for d in run.positions])
-    report.stats['priming_samples'] = len(run.primes_m)
+    report.stats.update(priming_samples=len(run.primes_m),
+                        samples_unanswered=len(samples) - matched)
     _judge_recording(report, geometry, len(samples) + len(run.primes_m), record_dir)
 
 
@@ -390,9 +395,9 @@ def judge_latency(report: RigReport, options: RigOptions, run: RigRun) -> None:
     bound, with the node's part and the monitor's own dispatch delay beside them.
     """
     bound = options.max_latency_ms
-    pairs = [(sent, answer) for sample, sent, answer
-             in zip(run.plan.samples, run.sent_ns, run.answers, strict=False)
-             if abs(answer.msg.position[0] - sample.s_m) <= 1e-12]
+    which = match_answers(run.plan.samples, [d.msg.position[0] for d in run.answers])
+    pairs = [(run.sent_ns[i], answer) for i, answer in zip(which, run.answers, strict=True)
+             if i is not None and i < len(run.sent_ns)]
     latency_ms = [(a.received.received_ns - sent) / _NS_PER_MS for sent, a in pairs]
     node_ms = [(a.received.source_ns - sent) / _NS_PER_MS for sent, a in pairs]
     dispatch_ms = [(d.received.dispatched_ns - d.received.received_ns) / _NS_PER_MS

@@ -22,7 +22,7 @@ import pytest
 from gear_kinematics.model.actuator import StrokeLaw
 from gear_kinematics.model.config import load_geometry
 from gear_kinematics.rig import runner
-from gear_kinematics.rig.mock_actuator import plan_samples
+from gear_kinematics.rig.mock_actuator import match_answers, plan_samples, TAG_STEP_M
 from gear_kinematics.rig.monitor import Decoded, Received
 
 FAST = """\
@@ -165,8 +165,21 @@ def test_sample_plan_is_drawn_from_the_seed():
     assert kept + lost == 401                      # 4 s at 100 Hz, both ends included
     quiet = plan_samples(law, duration_s=4.0, rate_hz=100.0, noise_mm=0.0, dropout=0.0,
                          dropout_s=0.8, seed=None)
-    # Section 2.2: hold at s0 for 1 s, then s0 + rate (t - 1 s).
+    # Section 2.2: hold at s0 for 1 s, then s0 + rate (t - 1 s); plus the tag i * 10 pm.
     g = load_geometry()
-    for sample in quiet.samples:
+    for i, sample in enumerate(quiet.samples):
         expected_mm = g.s0_mm + g.rate_mm_s * max(0.0, sample.t_law_s - 1.0)
-        assert sample.s_m * 1e3 == pytest.approx(expected_mm, abs=1e-9)
+        assert sample.s_m * 1e3 == pytest.approx(expected_mm + i * TAG_STEP_M * 1e3, abs=1e-9)
+    assert len({s.s_m for s in quiet.samples}) == len(quiet.samples)   # distinct, holds too
+
+
+def test_answers_matched_to_their_samples_in_a_hold():
+    """A node behind answers only some samples: each answer still names its own sample."""
+    law = StrokeLaw(load_geometry(), 1.0, loop=True)
+    plan = plan_samples(law, duration_s=0.5, rate_hz=100.0, noise_mm=0.0, dropout=0.0,
+                        dropout_s=0.8, seed=None)          # all in the hold at s0
+    answered = [3, 4, 9, 10, 11, 40]                          # the others skipped
+    values = [plan.samples[i].s_m for i in answered] + [0.7]  # and one that fits none
+    assert match_answers(plan.samples, values) == answered + [None]
+    # Answers never come back reordered: after sample 40, the earlier ones fit nothing.
+    assert match_answers(plan.samples, values[::-1]) == [None, 40] + [None] * 5
