@@ -13,6 +13,7 @@ PACKAGE = 'gear_kinematics'
 console_scripts = ['gear-kinematics = gear_kinematics.cli.main:main']
 if os.environ.get('GEAR_KINEMATICS_VENV_INSTALL') != '1':
     console_scripts.append('node = gear_kinematics.ros.node:main')
+    console_scripts.append('managed_node = gear_kinematics.ros.managed:main')
 
 setup(
     name=PACKAGE,

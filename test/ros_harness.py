@@ -25,6 +25,9 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 REPO = Path(__file__).resolve().parent.parent
+#: Node parameters for a reliable input (the default is best effort, which matches sensor
+#: drivers but may lose a sample sent before the node's reader has matched, or in a flood).
+RELIABLE_INPUT = {'qos_overrides./actuator/length.subscription.reliability': 'reliable'}
 START_S = 60.0    # deadline: a node process starts, discovers the probe, answers
 WAIT_S = 30.0     # deadline: one more answer from a node that is up
 STOP_S = 60.0     # deadline: a signalled node exits (a recording finished)

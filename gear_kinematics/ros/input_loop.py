@@ -16,6 +16,7 @@ import time
 from typing import Any
 
 from rclpy.callback_groups import CallbackGroup
+from rclpy.event_handler import EventHandler
 from rclpy.executors import Executor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.subscription import Subscription
@@ -25,15 +26,19 @@ SPIN_PERIOD_S = 0.1
 
 
 class TakenByTheLoop(CallbackGroup):
-    """The input's callback group: no executor runs it, :class:`InputLoop` takes its samples."""
+    """The input's callback group: :class:`InputLoop` takes its samples, no executor does.
+
+    The subscription's QoS event handlers (incompatible QoS) are in its group too: those, and
+    only those, an executor runs.
+    """
 
     def can_execute(self, entity: Any) -> bool:
-        """Never: no executor waits on or runs the input."""
-        return False
+        """Only the subscription's event handlers: the input itself is the loop's."""
+        return isinstance(entity, EventHandler)
 
     def beginning_execution(self, entity: Any) -> bool:
-        """Never starts an execution."""
-        return False
+        """Only for the subscription's event handlers."""
+        return isinstance(entity, EventHandler)
 
     def ending_execution(self, entity: Any) -> None:
         """Nothing to end."""

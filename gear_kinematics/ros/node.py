@@ -15,7 +15,7 @@ are left to an ordinary executor.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 import math
 import signal
 import statistics
@@ -26,11 +26,18 @@ from typing import Any, NamedTuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 import rclpy
+from rclpy.event_handler import (
+    PublisherEventCallbacks,
+    QoSRequestedIncompatibleQoSInfo,
+    SubscriptionEventCallbacks,
+)
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
+from rclpy.qos import qos_policy_name_from_kind
+from rclpy.qos_overriding_options import InvalidQosOverridesError
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from rclpy.utilities import try_shutdown
@@ -39,15 +46,27 @@ from std_msgs.msg import Float64, String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from gear_kinematics.errors import AssemblyError, GearKinematicsError, Loop
+from gear_kinematics.errors import (
+    AssemblyError,
+    GearKinematicsError,
+    InputMessageError,
+    Loop,
+    one_line,
+)
 from gear_kinematics.model.actuator import ActuatorSample, RateEstimator, StrokeLaw
-from gear_kinematics.model.config import load_geometry
+from gear_kinematics.model.config import default_config_path, load_geometry
 from gear_kinematics.model.kinematics import d2_mm, solve_scalar
 from gear_kinematics.model.topology import MOBILE_JOINTS
 from gear_kinematics.ros import diagnostics as health
-from gear_kinematics.ros import parameters, qos
-from gear_kinematics.ros.input_loop import InputLoop, SPIN_PERIOD_S, take_waiting, TakenByTheLoop
+from gear_kinematics.ros import endpoints, parameters, qos
+from gear_kinematics.ros.input_loop import (
+    InputLoop,
+    SPIN_PERIOD_S,
+    take_waiting,
+    TakenByTheLoop,
+)
 from gear_kinematics.ros.markers import MechanismMarkers
+from gear_kinematics.ros.updater import DelayBounds, FrequencyBounds, TopicStatus
 from gear_kinematics.wire import msgdefs, topics
 from gear_kinematics.wire.encode import (
     diagnostic_array_cdr,
@@ -58,6 +77,7 @@ from gear_kinematics.wire.encode import (
     JointTrajectoryTemplate,
     string_cdr,
 )
+from gear_kinematics.wire.joint_state_input import read_actuator
 from gear_kinematics.wire.si import JOINT_NAMES, M_PER_MM, state_si
 
 NODE_NAME = 'gear_kinematics'
@@ -65,7 +85,11 @@ HARDWARE_ID = 'landing_gear_retraction_linkage'
 
 MARKER_PERIOD_S = 0.1        # markers are decimated to 10 Hz
 _MARKER_PERIOD_NS = int(MARKER_PERIOD_S * 1e9)
-DIAGNOSTIC_PERIOD_S = 1.0
+DIAGNOSTIC_PERIOD_S = 1.0    # default of diagnostic_updater.period
+#: input_type -> (message type, topic): a length in m, or a stamped JointState (actuator_ab).
+INPUT_LENGTH, INPUT_JOINT_STATE = parameters.INPUT_LENGTH, parameters.INPUT_JOINT_STATE
+INPUT_TYPES = {INPUT_LENGTH: (Float64, topics.INPUT),
+               INPUT_JOINT_STATE: (JointState, topics.INPUT_JOINT_STATE)}
 STALE_CHECK_PERIOD_S = 0.05
 MAX_PATH_SAMPLES = 100_000   # callback-path durations kept per diagnostic window
 #: Input samples found waiting at one wake-up that are all solved (a short stall of the
@@ -115,13 +139,48 @@ class GearKinematicsNode(Node):
         If a parameter given at start is of the wrong type or out of its declared range.
     """
 
-    def __init__(self, *, take_input_in_loop: bool = False, **kwargs: Any) -> None:
+    def __init__(self, *, take_input_in_loop: bool = False, managed: bool = False,
+                 **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        self._managed = managed
+        self._take_input_in_loop = take_input_in_loop
         self.add_on_set_parameters_callback(parameters.validate)
         self.add_pre_set_parameters_callback(parameters.coerce)
-        parameters.declare(self)
+        parameters.declare(self, fixed=not managed)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self._ros_clock = self.get_clock()
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
+        self.configured = False
+        self.input_subscription: Subscription | None = None
+        self._recorder: Any = None
+        self._activation_timers: list[Any] = []
+        self._publishers_made: list[Publisher] = []
+        self._qos_events = endpoints.QosEvents()
+        self._topic_status: TopicStatus | None = None
+        if not managed:
+            self.configure_gear()
+            self.activate_gear(self.get_parameter('record_path').value)
+
+    # Life cycle: the plain node runs configure and activate at start --------------------
+
+    def configure_gear(self) -> None:
+        """Load and check the geometry and make the publishers (on_configure).
+
+        Raises
+        ------
+        GearKinematicsError
+            If the geometry file cannot be loaded or a QoS override is invalid (one line).
+        """
         self.mode: str = self.get_parameter('mode').value
-        self.geometry = load_geometry(self.get_parameter('config').value)
+        self.input_type: str = self.get_parameter('input_type').value
+        self.geometry_path = self.get_parameter('config').value or str(default_config_path())
+        self.geometry = load_geometry(self.geometry_path)
+        try:
+            with open(self.geometry_path, 'rb') as stream:
+                self.geometry_bytes = stream.read()  # recorded: sha256 and attachment
+        except OSError as exc:
+            raise GearKinematicsError(f'{self.geometry_path}: cannot read: '
+                                      f'{one_line(exc)}') from None
         self._limits = health.limits(self.geometry)
         self.rate_hz = self._float('rate_hz')
         self.frame_id: str = self.get_parameter('frame_id').value
@@ -130,30 +189,36 @@ class GearKinematicsNode(Node):
                              self.get_parameter('loop').value)
         self.estimator = RateEstimator(self._float('rate_window_s'),
                                        reset_after_s=self.input_timeout_s)
-        self.add_post_set_parameters_callback(self._apply_parameters)
-        self._ros_clock = self.get_clock()
-        self._sim_time = bool(self.get_parameter('use_sim_time').value)
+        self._frequency_bounds = self._rate_bounds()
+        self._delay_bounds = DelayBounds(self._float('input_delay.min_s'),
+                                         self._float('input_delay.max_s'))
 
-        published = qos.PUBLISHED
-        self._pub_joint_states = self.create_publisher(JointState, topics.JOINT_STATES,
-                                                       published[topics.JOINT_STATES])
-        self._pub_joints = self.create_publisher(MultiDOFJointTrajectory, topics.JOINTS,
-                                                 published[topics.JOINTS])
-        self._pub_markers = self.create_publisher(MarkerArray, topics.MARKERS,
-                                                  published[topics.MARKERS])
-        self._pub_diagnostics = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
-                                                      published[topics.DIAGNOSTICS])
-        self._pub_gear_position = self.create_publisher(String, topics.GEAR_POSITION,
-                                                        published[topics.GEAR_POSITION])
+        self._pub_joint_states = self._publisher(JointState, topics.JOINT_STATES)
+        self._pub_joints = self._publisher(MultiDOFJointTrajectory, topics.JOINTS)
+        self._pub_markers = self._publisher(MarkerArray, topics.MARKERS)
+        self._pub_diagnostics = self._publisher(DiagnosticArray, topics.DIAGNOSTICS)
+        self._pub_gear_position = self._publisher(String, topics.GEAR_POSITION)
         self._joint_states_topic = self._pub_joint_states.topic_name
         self._joints_topic = self._pub_joints.topic_name
         self._joint_states = JointStateTemplate(JOINT_NAMES, self.frame_id)
         self._joints = JointTrajectoryTemplate(MOBILE_JOINTS, self.frame_id)
         self._markers = MechanismMarkers(self.geometry, self.frame_id)
+        if self.mode == 'generate':
+            self._pub_input = self._publisher(Float64, topics.INPUT)
+            self._input_topic = self._pub_input.topic_name
+        else:
+            msg_type, topic = INPUT_TYPES[self.input_type]
+            self._input_topic = self.resolve_topic_name(topic)
+        self._reset_state()
+        self.configured = True
+        self.get_logger().info(
+            f'{self.mode} mode, geometry {self.geometry_path}, '
+            f'stroke {self.geometry.s0_mm:.3f} -> {self.geometry.s_end_mm:.3f} mm, '
+            f'frame {self.frame_id}')
+
+    def _reset_state(self) -> None:
         self._last_marker_ns: int | None = None
         self._gear_position: str | None = None
-
-        self._recorder: Any = None
         self._recorder_error_logged = False
         self._statuses: dict[str, health.Status] = {}
         self._published_levels: dict[str, int] = {}
@@ -162,30 +227,107 @@ class GearKinematicsNode(Node):
         self._last_s_mm = self.geometry.s0_mm
         self._window = _Window()
         self._window_p50s_us: list[float] = []
+        self._statuses[endpoints.QOS] = self._qos_events.status()
 
-        self.input_subscription: Subscription | None = None
+    def activate_gear(self, record_path: str) -> None:
+        """Start the law or the input, and record to ``record_path`` if set (on_activate).
+
+        Raises
+        ------
+        GearKinematicsError
+            If a QoS override of the input is invalid (one line).
+        """
+        self._reset_state()
+        timers = self._activation_timers
         if self.mode == 'generate':
-            self._pub_input = self.create_publisher(Float64, topics.INPUT,
-                                                    published[topics.INPUT])
-            self._input_topic = self._pub_input.topic_name
             self._law_start_ns: int | None = None
-            self.create_timer(1.0 / self.rate_hz, self._on_generate_tick)
+            timers.append(self.create_timer(1.0 / self.rate_hz, self._on_generate_tick))
         else:
-            self._input_qos = qos.input_qos(self.get_parameter('input_best_effort').value)
-            self.input_subscription = self.create_subscription(
-                Float64, topics.INPUT, self._on_input_message, self._input_qos, raw=True,
-                callback_group=TakenByTheLoop() if take_input_in_loop else None)
+            msg_type, topic = INPUT_TYPES[self.input_type]
+            self._input_qos = qos.fresh(qos.input_qos())
+            self.input_subscription = self._endpoint(
+                lambda qos_profile, options, events: self.create_subscription(
+                    msg_type, topic, self._on_input_message, qos_profile, raw=True,
+                    callback_group=TakenByTheLoop() if self._take_input_in_loop else None,
+                    qos_overriding_options=options, event_callbacks=events),
+                topic, self._input_qos, endpoints.SUBSCRIPTION)
             self._input_topic = self.input_subscription.topic_name
+            self._topic_status = TopicStatus(
+                self._input_topic, self._frequency_bounds,
+                self._delay_bounds if self.input_type == INPUT_JOINT_STATE else None,
+                self.now_ns())
+            self._statuses[self._topic_status.name] = self._topic_status.run(self.now_ns())
             self._set_status(health.stale_input_status(self.geometry, None,
                                                        self.input_timeout_s))
             self._set_status(self._overrun_status(reset=False))
-            self.create_timer(STALE_CHECK_PERIOD_S, self._on_stale_check)
-        self._open_recorder(self.get_parameter('record_path').value)
-        self.create_timer(DIAGNOSTIC_PERIOD_S, self._on_diagnostic_tick)
-        self.get_logger().info(
-            f'{self.mode} mode, geometry {self.get_parameter("config").value}, '
-            f'stroke {self.geometry.s0_mm:.3f} -> {self.geometry.s_end_mm:.3f} mm, '
-            f'frame {self.frame_id}')
+            timers.append(self.create_timer(STALE_CHECK_PERIOD_S, self._on_stale_check))
+        self._open_recorder(record_path)
+        timers.append(self.create_timer(self._float('diagnostic_updater.period'),
+                                        self._on_diagnostic_tick))
+
+    def deactivate_gear(self) -> None:
+        """Stop the law or the input and finish the recording (on_deactivate)."""
+        for timer in self._activation_timers:
+            self.destroy_timer(timer)
+        self._activation_timers.clear()
+        if self.input_subscription is not None:
+            self.destroy_subscription(self.input_subscription)
+            self.input_subscription = None
+        self._topic_status = None
+        self.close()
+
+    def cleanup_gear(self) -> None:
+        """Release everything configure made (on_cleanup, on_shutdown)."""
+        self.deactivate_gear()
+        for publisher in self._publishers_made:
+            self.destroy_publisher(publisher)
+        self._publishers_made.clear()
+        self.configured = False
+
+    def _rate_bounds(self) -> FrequencyBounds:
+        max_hz = self._float('input_rate.max_hz')
+        try:
+            return FrequencyBounds(self._float('input_rate.min_hz'),
+                                   max_hz if max_hz > 0.0 else math.inf,
+                                   self._float('input_rate.tolerance'),
+                                   int(self.get_parameter('input_rate.window_size').value))
+        except ValueError as exc:
+            raise GearKinematicsError(f'input_rate: {exc}') from None
+
+    def _endpoint(self, make: Callable[[Any, Any, Any], Any], topic: str, profile: Any,
+                  kind: str) -> Any:
+        """Make a publisher or subscription with QoS overrides and incompatible-QoS events."""
+        resolved = self.resolve_topic_name(topic)
+
+        def incompatible(info: QoSRequestedIncompatibleQoSInfo) -> None:
+            line = self._qos_events.incompatible(resolved, kind, info.total_count,
+                                                 qos_policy_name_from_kind(
+                                                     info.last_policy_kind))
+            self.get_logger().warning(f'incompatible QoS: {line}')
+            self._set_status(self._qos_events.status())
+
+        events: Any = (PublisherEventCallbacks(incompatible_qos=incompatible)
+                       if kind == endpoints.PUBLISHER
+                       else SubscriptionEventCallbacks(incompatible_qos=incompatible))
+        try:
+            return make(profile, qos.overriding_options(), events)
+        except (InvalidQosOverridesError, RuntimeError) as exc:  # rclpy's, for a bad value
+            raise GearKinematicsError(f'QoS override for {kind} {resolved}: '
+                                      f'{one_line(exc)}') from None
+
+    def _publisher(self, msg_type: Any, topic: str) -> Publisher:
+        create = self._create_publisher_for_gear
+        publisher: Publisher = self._endpoint(
+            lambda qos_profile, options, events: create(
+                msg_type, topic, qos_profile, qos_overriding_options=options,
+                event_callbacks=events),
+            topic, qos.fresh(qos.PUBLISHED[topic]), endpoints.PUBLISHER)
+        self._publishers_made.append(publisher)
+        return publisher
+
+    def _create_publisher_for_gear(self, *args: Any, **kwargs: Any) -> Publisher:
+        """A plain publisher; the managed node makes lifecycle publishers instead."""
+        return self.create_publisher(*args, **kwargs)
 
     # Parameters -------------------------------------------------------------------------
 
@@ -230,7 +372,8 @@ class GearKinematicsNode(Node):
         subscription = self.input_subscription
         if subscription is not None:
             batch += take_waiting(subscription, qos.INPUT_DEPTH - 1)
-        self.take_inputs(batch, entry_ns)
+        if self.configured and self.input_subscription is not None:
+            self.take_inputs(batch, entry_ns)
 
     def now_ns(self) -> int:
         """The node's clock, ns: the system clock unless use_sim_time (then /clock)."""
@@ -260,6 +403,9 @@ class GearKinematicsNode(Node):
                 recorder.write(self._input_topic, data, now_ns)
         window = self._window
         window.received += len(batch)
+        topic_status = self._topic_status
+        if topic_status is not None:
+            topic_status.frequency.count += len(batch)
         behind = len(batch) > MAX_BATCH_SOLVED
         if behind:
             batch = batch[-1:]
@@ -277,16 +423,35 @@ class GearKinematicsNode(Node):
             self._set_status(self._overrun_status(reset=False))  # now, not at the next tick
 
     def _take_one(self, data: bytes, now_ns: int) -> None:
-        try:
-            s_m = float64_value(data)
-        except ValueError as exc:
-            self._reject(f'input rejected: {exc}')
-            return
+        stamp_ns = now_ns
+        s_dot_m_s: float | None = None
+        if self.input_type == INPUT_JOINT_STATE:
+            try:
+                stamped = read_actuator(data)
+            except InputMessageError as exc:
+                self._reject(str(exc))
+                return
+            s_m, s_dot_m_s = stamped.s_m, stamped.s_dot_m_s
+            topic_status = self._topic_status
+            if topic_status is not None and topic_status.stamps is not None:
+                topic_status.stamps.tick(stamped.stamp_ns, now_ns)
+            if stamped.stamp_ns:  # an unset stamp (0): the outputs get the receipt time
+                stamp_ns = stamped.stamp_ns
+        else:
+            try:
+                s_m = float64_value(data)
+            except ValueError as exc:
+                self._reject(f'input rejected: {exc}')
+                return
         if not math.isfinite(s_m) or s_m <= 0.0:
             self._reject(f'actuator length {s_m!r} m is not a positive finite number')
             return
+        # The rate estimator runs on receipt times (a driver's stamps may jump or repeat);
+        # a velocity in the message is taken as it is.
         sample = self.estimator.update(now_ns * 1e-9, s_m / M_PER_MM)
-        if self._update(now_ns, sample):
+        if s_dot_m_s is not None:
+            sample = sample._replace(s_dot_mm_s=s_dot_m_s / M_PER_MM)
+        if self._update(now_ns, sample, stamp_ns):
             self._last_input_ns = now_ns
 
     def _reject(self, reason: str) -> None:
@@ -312,8 +477,13 @@ class GearKinematicsNode(Node):
 
     # The update -------------------------------------------------------------------------
 
-    def _update(self, now_ns: int, sample: ActuatorSample) -> bool:
-        """Solve one sample and publish it; False if the mechanism cannot assemble there."""
+    def _update(self, now_ns: int, sample: ActuatorSample, stamp_ns: int | None = None) -> bool:
+        """Solve one sample and publish it; False if the mechanism cannot assemble there.
+
+        The outputs are stamped ``stamp_ns`` (the input's own stamp, for stamped input) or
+        ``now_ns``; they are recorded at ``now_ns``.
+        """
+        stamp = now_ns if stamp_ns is None else stamp_ns
         try:
             solution = solve_scalar(self.geometry, sample.s_mm, sample.s_dot_mm_s,
                                     sample.s_ddot_mm_s2)
@@ -327,10 +497,10 @@ class GearKinematicsNode(Node):
                          f'{exc.reason}')
             return False
         state = state_si(solution)
-        joint_states = self._joint_states.encode(now_ns, state.joint_position,
+        joint_states = self._joint_states.encode(stamp, state.joint_position,
                                                  state.joint_velocity)
         self._pub_joint_states.publish(joint_states)
-        joints = self._joints.encode(now_ns, state.position_xy_m, state.velocity_xy_m_s,
+        joints = self._joints.encode(stamp, state.position_xy_m, state.velocity_xy_m_s,
                                      state.acceleration_xy_m_s2)
         self._pub_joints.publish(joints)
         recorder = self._recorder
@@ -341,7 +511,7 @@ class GearKinematicsNode(Node):
         if last_marker is None or now_ns - last_marker >= _MARKER_PERIOD_NS \
                 or now_ns < last_marker:
             self._last_marker_ns = now_ns
-            markers = self._markers.encode(now_ns, state)
+            markers = self._markers.encode(stamp, state)
             self._pub_markers.publish(markers)
             self._record(self._pub_markers.topic_name, markers, now_ns)
         s_mm = sample.s_mm
@@ -426,6 +596,8 @@ class GearKinematicsNode(Node):
         self._check_recorder(publish=False)
         if self.input_subscription is not None:
             self._statuses[health.OVERRUN] = self._overrun_status(reset=True)
+        if self._topic_status is not None:  # once per period: each run shifts its window
+            self._statuses[self._topic_status.name] = self._topic_status.run(self.now_ns())
         self._publish_diagnostics()
 
     def callback_path_median_us(self) -> float | None:
@@ -445,14 +617,29 @@ class GearKinematicsNode(Node):
             (self._pub_markers, msgdefs.MARKER_ARRAY, topics.MARKERS),
             (self._pub_diagnostics, msgdefs.DIAGNOSTIC_ARRAY, topics.DIAGNOSTICS),
             (self._pub_gear_position, msgdefs.STRING, topics.GEAR_POSITION)]
-        specs = [TopicSpec(pub.topic_name, type_name, qos.PUBLISHED[topic])
+        from gear_kinematics.bag import provenance
+        # The profiles in force: rclpy wrote the QoS overrides into them.
+        specs = [TopicSpec(pub.topic_name, type_name, pub.qos_profile)
                  for pub, type_name, topic in outputs]
-        input_qos = qos.PUBLISHED[topics.INPUT] if self.mode == 'generate' else self._input_qos
-        specs.append(TopicSpec(self._input_topic, msgdefs.FLOAT64, input_qos))
-        self._recorder = Recorder(record_path, topics=specs)
+        if self.mode == 'generate':
+            specs.append(TopicSpec(self._input_topic, msgdefs.FLOAT64,
+                                   self._pub_input.qos_profile))
+        else:
+            input_type = (msgdefs.JOINT_STATE if self.input_type == INPUT_JOINT_STATE
+                          else msgdefs.FLOAT64)
+            specs.append(TopicSpec(self._input_topic, input_type, self._input_qos))
+        self._recorder = Recorder(
+            record_path, topics=specs,
+            custom_data=provenance.custom_data(self.geometry_bytes, self.parameter_values()),
+            attachments=[provenance.geometry_attachment(self.geometry_bytes, self.now_ns())])
         self._check_recorder(publish=True)
         if self._recorder.error is None:
             self.get_logger().info(f'recording to {self._recorder.file_path}')
+
+    def parameter_values(self) -> dict[str, Any]:
+        """Every parameter's value, by name (recorded as the bag's custom_data)."""
+        return {name: self.get_parameter(name).value
+                for name in sorted(self._parameters)}  # rclpy's declared parameters
 
     def _record(self, topic: str, data: bytes, now_ns: int) -> None:
         if self._recorder is not None:
@@ -485,6 +672,7 @@ class GearKinematicsNode(Node):
         """Finish the recording, if any: summary, indexes and metadata.yaml."""
         if self._recorder is not None:
             self._recorder.close()
+            self._recorder = None
 
 
 def main(args: list[str] | None = None) -> int:

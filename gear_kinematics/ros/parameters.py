@@ -9,12 +9,16 @@ double. rclpy's private parameter overrides are never touched.
 
 from __future__ import annotations
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from gear_kinematics.model.config import default_config_path
 from gear_kinematics.wire import topics
 
 #: The float parameters and their ranges; an integer given for one is taken as that float.
@@ -23,7 +27,22 @@ FLOAT_RANGES: dict[str, tuple[float, float]] = {
     'hold_s': (0.0, 3600.0),
     'input_timeout_s': (0.001, 3600.0),
     'rate_window_s': (0.001, 10.0),
+    'diagnostic_updater.period': (0.001, 3600.0),
+    'input_rate.min_hz': (0.0, 1e6),
+    'input_rate.max_hz': (0.0, 1e6),
+    'input_rate.tolerance': (0.0, 0.99),
+    'input_delay.min_s': (-3600.0, 3600.0),
+    'input_delay.max_s': (-3600.0, 3600.0),
 }
+#: Set at start (plain node) or while unconfigured (managed node) only.
+FIXED_WHILE_CONFIGURED = ('mode', 'config', 'rate_hz', 'record_path', 'rate_window_s',
+                          'input_type', 'diagnostic_updater.period', 'input_rate.min_hz',
+                          'input_rate.max_hz', 'input_rate.tolerance', 'input_rate.window_size',
+                          'input_delay.min_s', 'input_delay.max_s')
+#: The values of input_type: a length (std_msgs/Float64, m) or a stamped JointState.
+INPUT_LENGTH, INPUT_JOINT_STATE = 'length', 'joint_state'
+#: Default of diagnostic_updater.period, s (diagnostic_updater's own default).
+DIAGNOSTIC_PERIOD_S = 1.0
 
 
 def _descriptor(description: str, *, read_only: bool = False,
@@ -39,15 +58,20 @@ def _descriptor(description: str, *, read_only: bool = False,
     return descriptor
 
 
-def declare(node: Node) -> None:
-    """Declare every parameter of the node; raises ParameterException for a bad one."""
+def declare(node: Node, *, fixed: bool = True) -> None:
+    """Declare every parameter of the node; raises ParameterException for a bad one.
+
+    ``fixed``: the parameters of :data:`FIXED_WHILE_CONFIGURED` are read-only (the plain
+    node); the managed node passes False and refuses them once configured instead.
+    """
     node.declare_parameter('mode', 'generate', _descriptor(
-        'generate: the node runs the stroke law itself; subscribe: it follows '
-        f'{topics.INPUT} (std_msgs/Float64, m)', read_only=True))
-    node.declare_parameter('config', str(default_config_path()), _descriptor(
-        'geometry YAML file (mm, deg)', read_only=True))
+        'generate: the node runs the stroke law itself; subscribe: it follows its input '
+        '(input_type)', read_only=fixed))
+    node.declare_parameter('config', '', _descriptor(
+        'geometry YAML file (mm, deg); empty: the installed landing_gear.yaml',
+        read_only=fixed))
     node.declare_parameter('rate_hz', 100.0, _descriptor(
-        'publish rate in generate mode, Hz', read_only=True, float_range='rate_hz'))
+        'publish rate in generate mode, Hz', read_only=fixed, float_range='rate_hz'))
     node.declare_parameter('hold_s', 1.0, _descriptor(
         'time held at each end of the stroke before moving, s', float_range='hold_s'))
     node.declare_parameter('loop', False, _descriptor(
@@ -55,18 +79,46 @@ def declare(node: Node) -> None:
     node.declare_parameter('frame_id', 'gear_base', _descriptor(
         'frame of the Cartesian outputs and markers (the plane XOY of the paper)'))
     node.declare_parameter('record_path', '', _descriptor(
-        'directory to record to (rosbag2 MCAP); empty: no recording', read_only=True))
+        'directory to record to (rosbag2 MCAP); empty: no recording; managed: one bag per '
+        'activation, <record_path>/<n>', read_only=fixed))
     node.declare_parameter('input_timeout_s', 0.5, _descriptor(
         'subscribe mode: input older than this is stale, s', float_range='input_timeout_s'))
-    node.declare_parameter('input_best_effort', False, _descriptor(
-        'subscribe mode: best-effort input QoS instead of reliable', read_only=True))
     node.declare_parameter('rate_window_s', 0.05, _descriptor(
-        'subscribe mode: window of the least-squares rate estimator, s', read_only=True,
+        'subscribe mode: window of the least-squares rate estimator, s', read_only=fixed,
         float_range='rate_window_s'))
+    node.declare_parameter('input_type', INPUT_LENGTH, _descriptor(
+        f'subscribe mode: {INPUT_LENGTH} (std_msgs/Float64 on {topics.INPUT}, m) or '
+        f'{INPUT_JOINT_STATE} (sensor_msgs/JointState on {topics.INPUT_JOINT_STATE}, joint '
+        'actuator_ab, stamped)', read_only=fixed))
+    node.declare_parameter('input_rate.min_hz', 1.0, _descriptor(
+        'subscribe mode: minimum acceptable input rate, Hz (topic status)',
+        read_only=fixed, float_range='input_rate.min_hz'))
+    node.declare_parameter('input_rate.max_hz', 0.0, _descriptor(
+        'subscribe mode: maximum acceptable input rate, Hz; 0: no upper bound',
+        read_only=fixed, float_range='input_rate.max_hz'))
+    node.declare_parameter('input_rate.tolerance', 0.1, _descriptor(
+        'relative tolerance of both rate bounds', read_only=fixed,
+        float_range='input_rate.tolerance'))
+    node.declare_parameter('input_rate.window_size', 5, ParameterDescriptor(
+        description='the input rate is measured over this many diagnostic periods',
+        read_only=fixed, integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)]))
+    node.declare_parameter('input_delay.min_s', -1.0, _descriptor(
+        'joint_state input: earliest acceptable delay (receipt minus stamp), s',
+        read_only=fixed, float_range='input_delay.min_s'))
+    node.declare_parameter('input_delay.max_s', 5.0, _descriptor(
+        'joint_state input: latest acceptable delay (receipt minus stamp), s',
+        read_only=fixed, float_range='input_delay.max_s'))
+    node.declare_parameter('diagnostic_updater.period', DIAGNOSTIC_PERIOD_S, _descriptor(
+        'period of /diagnostics and of the input rate windows, s', read_only=fixed,
+        float_range='diagnostic_updater.period'))
     mode = node.get_parameter('mode').value
     if mode not in ('generate', 'subscribe'):
         raise InvalidParameterValueException('mode', mode,
                                              "expected 'generate' or 'subscribe'")
+    input_type = node.get_parameter('input_type').value
+    if input_type not in (INPUT_LENGTH, INPUT_JOINT_STATE):
+        raise InvalidParameterValueException(
+            'input_type', input_type, f'expected {INPUT_LENGTH!r} or {INPUT_JOINT_STATE!r}')
 
 
 def coerce(params: list[Parameter]) -> list[Parameter]:

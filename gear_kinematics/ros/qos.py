@@ -18,7 +18,15 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSPolicyKind,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from gear_kinematics.wire import topics
 
@@ -53,9 +61,42 @@ PUBLISHED: Mapping[str, QoSProfile] = {
 }
 
 
-def input_qos(best_effort: bool) -> QoSProfile:
-    """The input subscription's QoS (subscribe mode): keep last INPUT_DEPTH, volatile."""
+#: The policies every endpoint lets ``qos_overrides./<topic>.<publisher|subscription>.*`` set.
+OVERRIDABLE = (QoSPolicyKind.RELIABILITY, QoSPolicyKind.DURABILITY, QoSPolicyKind.HISTORY,
+               QoSPolicyKind.DEPTH)
+
+
+def input_qos() -> QoSProfile:
+    """The input subscription's QoS (subscribe mode): best effort, keep last INPUT_DEPTH.
+
+    A best-effort request matches both reliable and best-effort offers, so the node takes a
+    sensor driver's sensor-data profile as well as a reliable publisher. The trade-off: from a
+    reliable publisher the link is then best effort too, and a sample lost on the wire is not
+    sent again. ``qos_overrides./actuator/length.subscription.reliability: reliable`` asks for
+    reliable delivery instead, and then matches reliable publishers only.
+    """
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=INPUT_DEPTH,
-                      reliability=(ReliabilityPolicy.BEST_EFFORT if best_effort
-                                   else ReliabilityPolicy.RELIABLE),
+                      reliability=ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.VOLATILE)
+
+
+def fresh(profile: QoSProfile) -> QoSProfile:
+    """A copy of ``profile`` for one endpoint.
+
+    rclpy writes an endpoint's QoS overrides into the profile it is given, which therefore
+    must not be one of the shared profiles above.
+    """
+    return QoSProfile(history=profile.history, depth=profile.depth,
+                      reliability=profile.reliability, durability=profile.durability)
+
+
+def _check_overrides(profile: QoSProfile) -> SetParametersResult:
+    if profile.history == HistoryPolicy.KEEP_LAST and profile.depth < 1:
+        return SetParametersResult(successful=False,
+                                   reason=f'depth {profile.depth} with keep_last: must be >= 1')
+    return SetParametersResult(successful=True)
+
+
+def overriding_options() -> QoSOverridingOptions:
+    """The options that declare an endpoint's ``qos_overrides.*`` parameters (read-only)."""
+    return QoSOverridingOptions(OVERRIDABLE, callback=_check_overrides)

@@ -18,7 +18,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
-from ros_harness import node_process, probe, START_S, statuses, WAIT_S
+from ros_harness import node_process, probe, RELIABLE_INPUT, START_S, statuses, WAIT_S
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -193,7 +193,7 @@ def test_subscribe_mode_bad_input(tmp_path, bad_m, what):
 
 def test_dyad_error_at_dead_centre_input(tmp_path):
     """A length where triangle ABC closes but d2 > g + h raises the dyad status to ERROR."""
-    with probe() as p, node_process(tmp_path, {'mode': 'subscribe'}) as node:
+    with probe() as p, node_process(tmp_path, {'mode': 'subscribe', **RELIABLE_INPUT}) as node:
         pub = p.node.create_publisher(Float64, 'actuator/length', 100)
         diags = p.subscribe(DiagnosticArray, '/diagnostics', depth=100)
         assert p.spin_until(lambda: pub.get_subscription_count() > 0, START_S)

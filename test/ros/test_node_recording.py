@@ -21,7 +21,7 @@ from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 import pytest
-from ros_harness import node_process, probe, START_S, statuses, WAIT_S
+from ros_harness import node_process, probe, RELIABLE_INPUT, START_S, statuses, WAIT_S
 from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -99,7 +99,7 @@ def test_subscribe_recording_keeps_bad_input(tmp_path):
     """The input stream is recorded as received, bad samples included; outputs only valid."""
     bag = tmp_path / 'bag'
     sent = [0.50, math.nan, 0.51, -1.0, 0.52]
-    with probe() as p, node_process(tmp_path, {'mode': 'subscribe',
+    with probe() as p, node_process(tmp_path, {'mode': 'subscribe', **RELIABLE_INPUT,
                                                'record_path': str(bag)}) as node:
         pub = p.node.create_publisher(Float64, 'actuator/length', 100)
         js = p.subscribe(JointState, 'joint_states')

@@ -23,7 +23,7 @@ import subprocess
 import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
-from ros_harness import node_process, probe, statuses
+from ros_harness import node_process, probe, RELIABLE_INPUT, statuses
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
@@ -49,7 +49,7 @@ def _sent_by(checkpoints: list[list[int]], time_ns: int) -> float:
 
 def test_overload_bounded_lag_and_overrun_diagnostic(tmp_path):
     """Past capacity: WARN Input overrun with rates, a lag of a few samples, newest answered."""
-    with probe() as p, node_process(tmp_path, {'mode': 'subscribe',
+    with probe() as p, node_process(tmp_path, {'mode': 'subscribe', **RELIABLE_INPUT,
                                                'input_timeout_s': 5.0}) as node:
         answers: list[tuple[int, int]] = []       # (sample index, node stamp ns)
 
