@@ -68,6 +68,9 @@ def test_colcon_layout(workspace):
     assert (prefix / 'share/gear_kinematics/package.xml').is_file()
     assert (prefix / 'share/gear_kinematics/msg_configs/landing_gear.yaml').is_file()
     assert os.access(prefix / 'lib/gear_kinematics/node', os.X_OK)
+    assert os.access(prefix / 'lib/gear_kinematics/managed_node', os.X_OK)  # issue 11
+    for name in ('params.yaml', 'diagnostic_analyzers.yaml'):
+        assert (prefix / 'share/gear_kinematics/msg_configs' / name).is_file()
     assert not (prefix / 'bin' / 'node').exists()
 
 
