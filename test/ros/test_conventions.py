@@ -101,7 +101,8 @@ def test_qos_override_in_force_in_the_graph_and_in_the_bag(tmp_path):
     """A QoS override is in force: in the graph and in the bag.
 
     qos_overrides./joint_states.publisher.*: the graph shows the reliability in force (DDS
-    discovery does not carry the depth), the bag's offered_qos_profiles all of it.
+    discovery does not carry the depth), the bag's offered_qos_profiles all of it; a
+    reliable subscriber it cannot serve raises the QoS compatibility status (WARN).
     """
     bag = tmp_path / 'bag'
     overrides = ['-p', 'qos_overrides./joint_states.publisher.reliability:=best_effort',
@@ -114,6 +115,16 @@ def test_qos_override_in_force_in_the_graph_and_in_the_bag(tmp_path):
         assert [i.qos_profile.reliability for i in infos] == [ReliabilityPolicy.BEST_EFFORT]
         joints = p.node.get_publishers_info_by_topic('/mechanism/joints')
         assert [i.qos_profile.reliability for i in joints] == [ReliabilityPolicy.RELIABLE]
+        # a reliable subscriber cannot be served by the best-effort publisher: WARN
+        diags = p.subscribe(DiagnosticArray, '/diagnostics')
+        p.subscribe(JointState, 'joint_states')
+        name = 'gear_kinematics: QoS compatibility'
+        assert p.spin_until(lambda: (latest_status(diags, name) or (0,))[0] == WARN, 60.0), \
+            node.output()
+        _, message, values = latest_status(diags, name)
+        assert message.startswith('/joint_states: a subscriber requests an incompatible QoS '
+                                  '(RELIABILITY)')
+        assert values['/joint_states publisher'].endswith('last policy RELIABILITY')
         code, _ = node.stop()
     assert code == 0, node.output()
     with Reader(bag) as reader:
