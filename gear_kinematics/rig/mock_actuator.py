@@ -6,13 +6,17 @@ seed, so a run's input does not depend on how fast the machine is. Each length c
 below any tolerance of the node), so that every answer names its sample, in a hold too.
 
 A thread publishes the plan paced by the monotonic clock, as ``bench/bench_node.py`` does:
-the rig's monitor never delays a sample, and a thread that wakes late publishes the late
-samples at once. Each sample is stamped on the system clock just before it is published, the
-clock of the middleware's stamps the monitor compares it with.
+the rig's monitor never delays a sample. A thread that wakes a little late publishes the late
+samples at once; one that wakes more than :data:`LATE_SKIP_S` late (the machine stalled the
+rig) sends only the newest sample due, as a sampled sensor would, and counts the others as
+skipped: the rig's own stall never becomes a burst the node is blamed for. Each sample is
+stamped on the system clock just before it is published, the clock of the middleware's
+stamps the monitor compares it with.
 """
 
 from __future__ import annotations
 
+import bisect
 from collections.abc import Sequence
 import random
 import threading
@@ -24,6 +28,7 @@ from gear_kinematics.wire.si import M_PER_MM
 
 TAG_STEP_M = 1e-11          # the tag step; answers are matched to within a tenth of it
 MATCH_TOLERANCE_M = 1e-12
+LATE_SKIP_S = 0.05          # a sample due longer ago than this is skipped if a newer one is due
 
 
 class PlannedSample(NamedTuple):
@@ -118,6 +123,7 @@ class MockActuator:
         self._publisher = publisher
         self._messages = [Float64(data=sample.s_m) for sample in samples]
         self._times_s = [sample.t_law_s for sample in samples]
+        self.sent_index: list[int] = []  # index in the plan of each sample sent
         self.sent_ns: list[int] = []     # system clock just before each publish, ns
         self.lag_s: list[float] = []     # how late each sample went out against the plan, s
         self._thread = threading.Thread(target=self._run, name='mock_actuator', daemon=True)
@@ -132,12 +138,19 @@ class MockActuator:
         return not self._thread.is_alive()
 
     def _run(self) -> None:
+        times = self._times_s
         start = time.monotonic()
-        for t_s, msg in zip(self._times_s, self._messages, strict=True):
-            wait_s = start + t_s - time.monotonic()
+        i = 0
+        while i < len(times):
+            wait_s = start + times[i] - time.monotonic()
             if wait_s > 0.0:
                 time.sleep(wait_s)
-            self.lag_s.append(max(0.0, time.monotonic() - start - t_s))
+            now_s = time.monotonic() - start
+            if now_s - times[i] > LATE_SKIP_S:
+                i = max(i, bisect.bisect_right(times, now_s) - 1)   # the newest sample due
+            self.lag_s.append(max(0.0, now_s - times[i]))
+            self.sent_index.append(i)
             # The system clock, as the middleware's stamps the monitor compares it with.
             self.sent_ns.append(time.time_ns())
-            self._publisher.publish(msg)
+            self._publisher.publish(self._messages[i])
+            i += 1

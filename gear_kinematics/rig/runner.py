@@ -16,6 +16,7 @@ after the run, so the rig takes little CPU from the node it measures.
 
 from __future__ import annotations
 
+import bisect
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 import datetime
@@ -37,6 +38,7 @@ from gear_kinematics.rig.mock_actuator import (
     MATCH_TOLERANCE_M,
     MockActuator,
     plan_samples,
+    PlannedSample,
     SamplePlan,
 )
 from gear_kinematics.rig.monitor import Decoded, Monitor
@@ -115,7 +117,8 @@ class RigRun:
     """What one run left behind for the judge: the plan, what was sent and what came back."""
 
     plan: SamplePlan
-    sent_ns: list[int]             # system clock at the publish of each sample, ns
+    sent_index: list[int]          # index in the plan of each sample sent (a stalled rig skips)
+    sent_ns: list[int]             # system clock at the publish of each sample sent, ns
     primes_m: list[float]          # the priming lengths sent before the plan
     answers: list[Decoded]         # joint_states to the plan's samples (primes left out)
     cartesian: list[Decoded]       # mechanism/joints
@@ -124,6 +127,11 @@ class RigRun:
     send_lag_s: list[float]
     node_code: int
     node_log: str
+
+    @property
+    def samples_sent(self) -> list[PlannedSample]:
+        """The samples of the plan that were sent, in order."""
+        return [self.plan.samples[i] for i in self.sent_index]
 
 
 def expected_indications(geometry: Geometry, law: StrokeLaw, times_s: Sequence[float]
@@ -208,7 +216,7 @@ def _run(options: RigOptions, plan: SamplePlan, s0_m: float, record_dir: Path) -
         _prime(answers, primes, publisher, s0_m, node, log)
         actuator.start()
         actuator.join()
-        _wait_for_answers(monitor, answers, len(plan.samples), node)
+        _wait_for_answers(monitor, answers, len(actuator.sent_index), node)
     finally:
         if node.poll() is None:
             node.send_signal(signal.SIGINT)
@@ -222,10 +230,10 @@ def _run(options: RigOptions, plan: SamplePlan, s0_m: float, record_dir: Path) -
         try_shutdown(context=context)
     log.seek(0)
     answers.update()
-    return RigRun(plan, list(actuator.sent_ns), primes, answers.to_plan,
-                monitor.decoded(topics.JOINTS), monitor.decoded(topics.GEAR_POSITION),
-                monitor.decoded(topics.DIAGNOSTICS), list(actuator.lag_s), node_code,
-                log.read().decode(errors='replace'))
+    return RigRun(plan, list(actuator.sent_index), list(actuator.sent_ns), primes,
+                  answers.to_plan, monitor.decoded(topics.JOINTS),
+                  monitor.decoded(topics.GEAR_POSITION), monitor.decoded(topics.DIAGNOSTICS),
+                  list(actuator.lag_s), node_code, log.read().decode(errors='replace'))
 
 
 def _wait_until_connected(monitor: Monitor, publisher: Any, node: subprocess.Popen[bytes],
@@ -318,7 +326,7 @@ def _levels(msg: Any) -> dict[str, int]:
 def _judge(report: RigReport, geometry: Geometry, law: StrokeLaw, options: RigOptions,
            run: RigRun, record_dir: Path) -> None:
     checks = report.checks
-    samples = run.plan.samples
+    samples = run.samples_sent
 
     # The indication sequence, FAULTs (dropouts, start-up) aside.
     seen = _collapse([d.msg.data for d in run.positions])
@@ -364,24 +372,29 @@ def _judge(report: RigReport, geometry: Geometry, law: StrokeLaw, options: RigOp
     warn_seen = health.WARN in levels(health.DYAD, -math.inf, math.inf)
     checks.append(Check('dyad_warn_near_wheel_down', warn_seen,
                         'guiding dyad WARN seen' if warn_seen else 'no guiding dyad WARN'))
-    # The gaps the node saw: between consecutive samples as written (dropouts, or a stall).
-    sent_ns = run.sent_ns
+    # Each dropout of the plan as sent: from the last sample before it to the first after it
+    # (a dropout at the end of the run has no end, and no STALE is asked of it).
+    t_law = [sample.t_law_s for sample in samples]
     timeout_ns = options.input_timeout_s * _NS_PER_S
-    gaps = [(a, b) for a, b in zip(sent_ns, sent_ns[1:], strict=False)
-            if b - a > timeout_ns + 0.1 * _NS_PER_S]
+    gaps = []
+    for a_s, b_s in run.plan.dropouts_s:
+        before, after = bisect.bisect_left(t_law, a_s) - 1, bisect.bisect_left(t_law, b_s)
+        if 0 <= before and after < len(samples):
+            gaps.append((run.sent_ns[before], run.sent_ns[after]))
+    gaps = [(a, b) for a, b in gaps if b - a > timeout_ns + 0.1 * _NS_PER_S]
     stale_in = [health.STALE in levels(health.INPUT, a + timeout_ns,
                                        b + STALE_MARGIN_S * _NS_PER_S) for a, b in gaps]
     checks.append(Check('stale_during_dropouts', all(stale_in),
-                        f'{sum(stale_in)} of {len(gaps)} input gaps longer than '
-                        f'input_timeout_s showed STALE ({len(run.plan.dropouts_s)} dropouts '
-                        f'in all)'))
+                        f'{sum(stale_in)} of {len(gaps)} dropouts longer than input_timeout_s '
+                        f'showed STALE ({len(run.plan.dropouts_s)} dropouts in all)'))
 
     checks.append(Check('node_exit', run.node_code == 0 and 'Traceback' not in run.node_log,
                         f'node exit status {run.node_code}'))
-    report.stats.update(samples_sent=len(samples), joint_states=len(run.answers),
-                        dropouts=len(run.plan.dropouts_s), input_gaps=len(gaps),
-                        gear_positions=[d.msg.data for d in run.positions])
-    report.stats.update(priming_samples=len(run.primes_m),
+    report.stats.update(samples_planned=len(run.plan.samples), samples_sent=len(samples),
+                        samples_skipped_by_rig=len(run.plan.samples) - len(samples),
+                        joint_states=len(run.answers), dropouts=len(run.plan.dropouts_s),
+                        gear_positions=[d.msg.data for d in run.positions],
+                        priming_samples=len(run.primes_m),
                         samples_unanswered=len(samples) - matched)
     _judge_recording(report, geometry, len(samples) + len(run.primes_m), record_dir)
 
@@ -395,7 +408,7 @@ def judge_latency(report: RigReport, options: RigOptions, run: RigRun) -> None:
     bound, with the node's part and the monitor's own dispatch delay beside them.
     """
     bound = options.max_latency_ms
-    which = match_answers(run.plan.samples, [d.msg.position[0] for d in run.answers])
+    which = match_answers(run.samples_sent, [d.msg.position[0] for d in run.answers])
     pairs = [(run.sent_ns[i], answer) for i, answer in zip(which, run.answers, strict=True)
              if i is not None and i < len(run.sent_ns)]
     latency_ms = [(a.received.received_ns - sent) / _NS_PER_MS for sent, a in pairs]
@@ -417,7 +430,8 @@ def judge_latency(report: RigReport, options: RigOptions, run: RigRun) -> None:
     stats.update(latency_p50_ms=p50, latency_p99_ms=p99, latency_max_ms=worst,
                  node_publish_p99_ms=percentile(node_ms, 0.99),
                  monitor_dispatch_p99_ms=percentile(dispatch_ms, 0.99),
-                 send_lag_p99_ms=percentile(run.send_lag_s, 0.99) * 1e3)
+                 send_lag_p99_ms=percentile(run.send_lag_s, 0.99) * 1e3,
+                 send_lag_max_ms=max(run.send_lag_s) * 1e3)
     report.stats.update(stats)
     report.checks.append(Check(
         'latency', p99 <= bound,
@@ -453,6 +467,12 @@ def format_report(report: RigReport) -> str:
     lines = [f'gear-kinematics rig: {"PASS" if report.passed else "FAIL"}']
     for check in report.checks:
         lines.append(f'  [{"ok" if check.passed else "FAIL"}] {check.name}: {check.detail}')
+    skipped = report.stats.get('samples_skipped_by_rig', 0)
+    if skipped:
+        lines.append(f'  note: the rig itself fell behind (sensor late by up to '
+                     f'{report.stats.get("send_lag_max_ms", 0):.0f} ms) and skipped {skipped} '
+                     f'of {report.stats.get("samples_planned")} planned samples; the checks are '
+                     f'on the {report.stats.get("samples_sent")} it sent')
     a = report.analysis
     if a:
         lines.append(f'  recording {report.options["record"]}: {a.get("message_count")} '

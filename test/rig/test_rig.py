@@ -15,6 +15,7 @@ import json
 from pathlib import Path
 import subprocess
 import sys
+import time
 from types import SimpleNamespace
 
 import pytest
@@ -22,7 +23,13 @@ import pytest
 from gear_kinematics.model.actuator import StrokeLaw
 from gear_kinematics.model.config import load_geometry
 from gear_kinematics.rig import runner
-from gear_kinematics.rig.mock_actuator import match_answers, plan_samples, TAG_STEP_M
+from gear_kinematics.rig.mock_actuator import (
+    LATE_SKIP_S,
+    match_answers,
+    MockActuator,
+    plan_samples,
+    TAG_STEP_M,
+)
 from gear_kinematics.rig.monitor import Decoded, Received
 
 FAST = """\
@@ -137,7 +144,9 @@ def test_latency_runs_from_publish_to_middleware_receipt():
     delay_ns = [500_000] * 99 + [10_500_000]
     answers = [_answer(s.s_m, t + 200_000, t + d, t + d + 300_000_000)
                for s, t, d in zip(plan.samples, sent_ns, delay_ns, strict=True)]
-    run = runner.RigRun(plan, sent_ns, [], answers, [], [], [], [0.0] * 100, 0, '')
+    run = runner.RigRun(plan=plan, sent_index=list(range(100)), sent_ns=sent_ns, primes_m=[],
+                        answers=answers, cartesian=[], positions=[], diagnostics=[],
+                        send_lag_s=[0.0] * 100, node_code=0, node_log='')
     report = runner.RigReport(options={})
     runner.judge_latency(report, runner.RigOptions(max_latency_ms=1.0), run)
     stats = report.stats
@@ -183,3 +192,37 @@ def test_answers_matched_to_their_samples_in_a_hold():
     assert match_answers(plan.samples, values) == answered + [None]
     # Answers never come back reordered: after sample 40, the earlier ones fit nothing.
     assert match_answers(plan.samples, values[::-1]) == [None, 40] + [None] * 5
+
+
+class _StallingPublisher:
+    """Stands in for the Float64 publisher; its 5th publish stalls the sensor thread 0.3 s."""
+
+    def __init__(self) -> None:
+        self.published = []
+
+    def publish(self, msg) -> None:
+        self.published.append(msg.data)
+        if len(self.published) == 5:
+            time.sleep(0.3)
+
+
+def test_a_stalled_sensor_skips_instead_of_bursting():
+    """After a stall of the rig's own sensor thread it sends the newest sample due, not all.
+
+    The stall (0.3 s) is a lower bound whatever the machine: the sample sent after it is at
+    least 0.3 s of plan later, and every sample sent is one of the plan's, in order.
+    """
+    assert LATE_SKIP_S < 0.3
+    law = StrokeLaw(load_geometry(), 0.0, loop=True)
+    plan = plan_samples(law, duration_s=0.6, rate_hz=100.0, noise_mm=0.0, dropout=0.0,
+                        dropout_s=0.8, seed=None)
+    publisher = _StallingPublisher()
+    actuator = MockActuator(publisher, plan.samples)
+    actuator.start()
+    assert actuator.join(60.0)
+    sent = actuator.sent_index
+    assert sent == sorted(set(sent)) and sent[:5] == [0, 1, 2, 3, 4]
+    assert sent[5] >= 4 + 30                          # 0.3 s at 100 Hz past sample 4
+    assert len(sent) < len(plan.samples)              # the stall's samples were skipped
+    assert publisher.published == [plan.samples[i].s_m for i in sent]
+    assert len(actuator.sent_ns) == len(actuator.lag_s) == len(sent)
