@@ -156,3 +156,28 @@ def test_shutdown_transition_from_active_finishes_the_bag(tmp_path):
         assert (record / '1' / 'metadata.yaml').is_file()
         node.stop()
     assert bag_counts(record / '1')['/joint_states'] >= 5
+
+
+def test_managed_subscribe_mode_takes_input_only_while_active(tmp_path):
+    """Subscribe mode: the input exists from activate to deactivate; answers only then."""
+    from std_msgs.msg import Float64
+    params = {'mode': 'subscribe', 'qos_overrides./actuator/length.subscription.reliability':
+              'reliable'}
+    with probe() as p, node_process(tmp_path, params, command=MANAGED) as node:
+        js = p.subscribe(JointState, 'joint_states')
+        pub = p.node.create_publisher(Float64, 'actuator/length', 10)
+        lc = LifecycleClient(p)
+        assert lc.transition(Transition.TRANSITION_CONFIGURE)
+        assert p.node.count_subscribers('/actuator/length') == 0  # no input while inactive
+        assert lc.transition(Transition.TRANSITION_ACTIVATE)
+        assert p.spin_until(lambda: pub.get_subscription_count() > 0, 60.0), node.output()
+        for _ in range(3000):  # until answered (60 s at most)
+            pub.publish(Float64(data=0.47))
+            p.spin_for(0.02)
+            if js:
+                break
+        assert js and abs(js[-1][1].position[0] - 0.47) < 1e-12, node.output()
+        assert lc.transition(Transition.TRANSITION_DEACTIVATE)
+        assert p.spin_until(lambda: pub.get_subscription_count() == 0, 60.0)
+        code, _ = node.stop()
+    assert code == 0, node.output()
