@@ -364,3 +364,15 @@ def test_node_recording_describes_itself_and_analyze_uses_its_geometry(tmp_path)
     worst = max(d['max_abs_error_rad'] for k, d in
                 report['max_deviation']['joint_states'].items() if k != 'actuator_ab')
     assert worst < 1e-9
+
+
+def test_bad_qos_override_is_a_one_line_start_error(tmp_path):
+    """An unknown policy value: exit status 2 and one line naming the endpoint."""
+    result = subprocess.run(ros_args(
+        '-p', 'qos_overrides./joint_states.publisher.reliability:=sometimes'),
+        capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert result.returncode == 2
+    lines = [line for line in (result.stdout + result.stderr).splitlines() if line.strip()]
+    assert len(lines) == 1, lines
+    assert 'cannot start: QoS override for publisher /joint_states' in lines[0]
+    assert 'sometimes' in lines[0]
