@@ -256,7 +256,9 @@ class GearKinematicsNode(Node):
                 self._input_topic, self._frequency_bounds,
                 self._delay_bounds if self.input_type == INPUT_JOINT_STATE else None,
                 self.now_ns())
-            self._statuses[self._topic_status.name] = self._topic_status.run(self.now_ns())
+            # diagnostic_updater announces a task added as OK 'Node starting up'
+            self._statuses[self._topic_status.name] = health.Status(
+                self._topic_status.name, health.OK, 'Node starting up', ())
             self._set_status(health.stale_input_status(self.geometry, None,
                                                        self.input_timeout_s))
             self._set_status(self._overrun_status(reset=False))
