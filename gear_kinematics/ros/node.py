@@ -190,8 +190,11 @@ class GearKinematicsNode(Node):
         self.estimator = RateEstimator(self._float('rate_window_s'),
                                        reset_after_s=self.input_timeout_s)
         self._frequency_bounds = self._rate_bounds()
-        self._delay_bounds = DelayBounds(self._float('input_delay.min_s'),
-                                         self._float('input_delay.max_s'))
+        try:
+            self._delay_bounds = DelayBounds(self._float('input_delay.min_s'),
+                                             self._float('input_delay.max_s'))
+        except ValueError as exc:
+            raise GearKinematicsError(f'input_delay: {exc}') from None
 
         self._pub_joint_states = self._publisher(JointState, topics.JOINT_STATES)
         self._pub_joints = self._publisher(MultiDOFJointTrajectory, topics.JOINTS)
