@@ -27,6 +27,28 @@ from gear_kinematics.ros import diagnostics as health
 PERIOD_S = 1.0
 
 
+#: The default of ``console_status``: on when stdout is a terminal.
+AUTO = 'auto'
+
+
+def wanted(value: object, stream: TextIO) -> bool:
+    """Whether a ``console_status`` value asks for the line on ``stream``.
+
+    ``'auto'`` (the default) means: when ``stream`` is a terminal.
+
+    Raises
+    ------
+    ValueError
+        For anything but True, False or 'auto'.
+    """
+    if value == AUTO:
+        return stream.isatty()
+    if isinstance(value, bool):
+        return value
+    raise ValueError(f'expected true, false or {AUTO!r} (on when stdout is a terminal), '
+                     f'got {value!r}')
+
+
 class _Sample(NamedTuple):
     s_mm: float
     d2_mm: float

@@ -357,7 +357,8 @@ class LiveView:
         if channel.has_sinks():
             channel.log(payload, log_time=log_time_ns)
 
-    def update(self, state: StateSI, dyad_level: int, log_time_ns: int) -> None:
+    def update(self, state: StateSI, dyad_level: int, log_time_ns: int,
+               stamp_ns: int | None = None) -> None:
         """Serve the mechanism at one sample: the dyad numbers, and the scene at 10 Hz.
 
         Parameters
@@ -367,15 +368,19 @@ class LiveView:
         dyad_level : int
             The guiding dyad's diagnostic level (0 OK, 1 WARN, 2 ERROR, 3 STALE).
         log_time_ns : int
-            The node's clock at the sample, ns (its stamp).
+            The node's clock at the sample, ns: the server's time and the log time.
+        stamp_ns : int, optional
+            The stamp of the sample's messages (a stamped input's own), ns; the scene's
+            entities and the dyad numbers carry it. Default: ``log_time_ns``.
         """
         if self._server is None:
             return
+        stamp = log_time_ns if stamp_ns is None else stamp_ns
         self._tick(log_time_ns)
         if _due(self._last_dyad_ns, log_time_ns, DYAD_PERIOD_S):
             self._last_dyad_ns = log_time_ns
             if self._dyad.has_sinks():
-                self._dyad.log(self._dyad_numbers(state, dyad_level, log_time_ns),
+                self._dyad.log(self._dyad_numbers(state, dyad_level, stamp),
                                log_time=log_time_ns)
         if not (_due(self._last_scene_ns, log_time_ns, SCENE_PERIOD_S)
                 or dyad_level != self._last_dyad_level):
@@ -384,10 +389,9 @@ class LiveView:
         self._last_dyad_level = dyad_level
         positions = self._positions_m(state)
         if self._scene.has_sinks():
-            self._scene.log(self.scene(positions, dyad_level, log_time_ns),
-                            log_time=log_time_ns)
+            self._scene.log(self.scene(positions, dyad_level, stamp), log_time=log_time_ns)
         if self._transforms.has_sinks():
-            self._transforms.log(self.transforms(positions, log_time_ns), log_time=log_time_ns)
+            self._transforms.log(self.transforms(positions, stamp), log_time=log_time_ns)
 
     def _tick(self, log_time_ns: int) -> None:
         """Broadcast the node's clock (at most at 100 Hz); resend latched topics to new clients.
@@ -415,10 +419,10 @@ class LiveView:
         return where
 
     def _dyad_numbers(self, state: StateSI, dyad_level: int,
-                      log_time_ns: int) -> dict[str, object]:
+                      stamp_ns: int) -> dict[str, object]:
         g = self._geometry
         d2_mm = state.d2_m / M_PER_MM
-        sec, nsec = divmod(log_time_ns, 1_000_000_000)
+        sec, nsec = divmod(stamp_ns, 1_000_000_000)
         return {
             'header': {'stamp': {'sec': sec, 'nsec': nsec}, 'frame_id': self.frame_id},
             'mu_H_deg': math.degrees(state.mu_H_rad),
@@ -431,7 +435,7 @@ class LiveView:
         }
 
     def scene(self, positions_m: dict[str, tuple[float, float]], dyad_level: int,
-              log_time_ns: int) -> SceneUpdate:
+              stamp_ns: int) -> SceneUpdate:
         """The SceneUpdate of the mechanism at one sample.
 
         Parameters
@@ -440,7 +444,7 @@ class LiveView:
             (x, y) in m of every joint of ``ALL_JOINTS``, in ``frame_id``.
         dyad_level : int
             The dyad's diagnostic level, which colours its links.
-        log_time_ns : int
+        stamp_ns : int
             The stamp of the entities, ns.
 
         Returns
@@ -448,7 +452,7 @@ class LiveView:
         SceneUpdate
             Entities ``link/<a><b>`` (one per link) and ``joint/<P>`` (one per joint).
         """
-        stamp = _timestamp(log_time_ns)
+        stamp = _timestamp(stamp_ns)
         frame = self.frame_id
         style = self._styles
         level = min(max(dyad_level, 0), len(DYAD_LEVEL_COLORS) - 1)
@@ -480,9 +484,9 @@ class LiveView:
         return SceneUpdate(entities=entities)
 
     def transforms(self, positions_m: dict[str, tuple[float, float]],
-                   log_time_ns: int) -> FrameTransforms:
+                   stamp_ns: int) -> FrameTransforms:
         """A frame ``<frame_id>/<P>`` at every mobile joint P, child of ``frame_id``."""
-        stamp = _timestamp(log_time_ns)
+        stamp = _timestamp(stamp_ns)
         return FrameTransforms(transforms=[
             FrameTransform(timestamp=stamp, parent_frame_id=self.frame_id,
                            child_frame_id=f'{self.frame_id}/{name}',

@@ -24,7 +24,7 @@ from ros_harness import probe, REPO
 
 import gear_kinematics as gk
 from gear_kinematics.ros import diagnostics as health
-from gear_kinematics.ros.console import StatusLine
+from gear_kinematics.ros.console import StatusLine, wanted
 
 GEOMETRY = gk.load_geometry()
 DEADLINE_S = 60.0
@@ -121,6 +121,21 @@ def test_prints_on_its_own_thread_until_closed():
     assert all(LINE.fullmatch(line) for line in status_lines), text
     assert 's 443.593 mm' in status_lines[-1] and 'mu_H 163.9 deg' in status_lines[-1]
     assert stream.getvalue() == text
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_console_status_values():
+    """'auto' (the default) follows the stream; true and false say so; anything else fails."""
+    assert wanted('auto', _Terminal()) is True
+    assert wanted('auto', io.StringIO()) is False
+    assert wanted(True, io.StringIO()) is True and wanted(False, _Terminal()) is False
+    for bad in ('yes', 1, None):
+        with pytest.raises(ValueError, match='true, false or'):
+            wanted(bad, io.StringIO())
 
 
 def _node_args(*params: str) -> list[str]:
@@ -221,3 +236,12 @@ def test_node_quiet_without_terminal_or_when_off(tmp_path, stdout_kind, params):
     log = err.decode()
     assert 'generate mode, geometry' in log  # its log is there
     assert LINE.search(log) is None
+
+
+def test_bad_console_status_is_a_start_error(tmp_path):
+    """console_status neither true, false nor auto: one line naming it, exit status 2."""
+    result = subprocess.run(_node_args('console_status:=maybe'), cwd=REPO, capture_output=True,
+                            text=True, timeout=DEADLINE_S)
+    assert result.returncode == 2
+    lines = (result.stdout + result.stderr).strip().splitlines()
+    assert len(lines) == 1 and 'console_status' in lines[0], lines
