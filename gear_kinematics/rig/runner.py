@@ -202,7 +202,10 @@ def _run(options: RigOptions, plan: SamplePlan, s0_m: float, record_dir: Path) -
     publisher = rig.create_publisher(Float64, topics.INPUT, reliable)
     monitor = Monitor(rig)
     actuator = MockActuator(publisher, plan.samples)
+    # A reliable input (the node's default is best effort, as for a sensor): every sample the
+    # rig sends is delivered, so every_sample_answered is about the node, not about the wire.
     command = [sys.executable, '-m', 'gear_kinematics.ros.node', '--ros-args',
+               '-p', f'qos_overrides./{topics.INPUT}.subscription.reliability:=reliable',
                '-p', 'mode:=subscribe', '-p', f'record_path:={record_dir}',
                '-p', f'input_timeout_s:={float(options.input_timeout_s)}',
                '-p', f'config:={options.config or default_config_path()}']
