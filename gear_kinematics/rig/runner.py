@@ -44,7 +44,7 @@ from gear_kinematics.rig.mock_actuator import (
 from gear_kinematics.rig.monitor import Decoded, Monitor
 from gear_kinematics.ros import diagnostics as health
 from gear_kinematics.wire import topics
-from gear_kinematics.wire.si import M_PER_MM
+from gear_kinematics.wire.si import JOINT_NAMES, M_PER_MM
 
 NODE_PREFIX = 'gear_kinematics: '
 FAULT = health.FAULT
@@ -52,7 +52,7 @@ DEFAULT_MAX_LATENCY_MS = 20.0
 LATENCY_METHOD = ('from the publish of each actuator/length sample (its own thread) to the '
                   "middleware's received_timestamp of its joint_states answer, system clock")
 START_TIMEOUT_S = 60.0       # node start-up and discovery, generous for a slow machine
-PRIME_STEP_M = 1e-6          # priming lengths: s0 less k um, wheel-down, never a plan length
+PRIME_STEP_M = 1e-6          # priming lengths: s0 plus k um, wheel-down, never a plan length
 PRIME_RESEND_S = 1.0         # a priming sample unanswered this long is sent again
 ANSWER_PATIENCE_S = 10.0     # after the last sample: give up when no answer came for this long
 STOP_TIMEOUT_S = 60.0        # SIGINT to exit, the recording finished
@@ -289,7 +289,7 @@ def _prime(answers: _Answers, primes_m: list[float], publisher: Any, s0_m: float
     from std_msgs.msg import Float64
     deadline = time.monotonic() + START_TIMEOUT_S
     while not answers.to_primes:
-        primes_m.append(s0_m - (len(primes_m) + 1) * PRIME_STEP_M)
+        primes_m.append(s0_m + (len(primes_m) + 1) * PRIME_STEP_M)
         publisher.publish(Float64(data=primes_m[-1]))
         resend_at = time.monotonic() + PRIME_RESEND_S
         while not answers.to_primes and time.monotonic() < resend_at:
@@ -399,7 +399,7 @@ def _judge(report: RigReport, geometry: Geometry, law: StrokeLaw, options: RigOp
                         gear_positions=[d.msg.data for d in run.positions],
                         priming_samples=len(run.primes_m),
                         samples_unanswered=len(samples) - matched)
-    _judge_recording(report, geometry, len(samples) + len(run.primes_m), record_dir)
+    _judge_recording(report, geometry, run, record_dir)
 
 
 def judge_latency(report: RigReport, options: RigOptions, run: RigRun) -> None:
@@ -443,26 +443,36 @@ def judge_latency(report: RigReport, options: RigOptions, run: RigRun) -> None:
         f'dispatch, p99 {stats["monitor_dispatch_p99_ms"]:.2f} ms, excluded)'))
 
 
-def _judge_recording(report: RigReport, geometry: Geometry, sent: int, record_dir: Path
+def _judge_recording(report: RigReport, geometry: Geometry, run: RigRun, record_dir: Path
                      ) -> None:
-    """The recording, read back offline."""
+    """The recording, read back offline: the inputs as sent, the outputs as the model."""
     from gear_kinematics.offline.analyze import analyze
+    from gear_kinematics.offline.recording import read_recording
     try:
         analysis = analyze(record_dir, geometry)
+        lengths = read_recording(record_dir, topics=(topics.INPUT,)).lengths
     except GearKinematicsError as exc:
         report.checks.append(Check('recording_analyzed', False, str(exc)))
         return
     report.analysis = analysis.json_dict()
+    # actuator_ab of joint_states is left out here: analyze pairs it with the latest input
+    # logged at or before it, which a batch of inputs the node took at once (one log time)
+    # defeats. The live check pairs every answer with its own sample instead.
     deviations = [d.max_abs_error for group in (analysis.joint_states_deviation,
                                                 analysis.joints_deviation)
-                  for d in group.values() if d.max_abs_error is not None]
+                  for name, d in group.items()
+                  if d.max_abs_error is not None and name != JOINT_NAMES[0]]
     worst_dev = max(deviations, default=math.inf)
-    recorded_inputs = analysis.messages_per_topic.get('/' + topics.INPUT, 0)
+    recorded = [] if lengths is None else [float(v) for v in lengths.columns['data'][:, 0]]
+    primed = 0
+    while primed < len(recorded) and recorded[primed] in run.primes_m:
+        primed += 1
+    as_sent = recorded[primed:] == [sample.s_m for sample in run.samples_sent]
     report.checks.append(Check(
-        'recording_analyzed',
-        analysis.complete and worst_dev < 1e-9 and recorded_inputs == sent,
-        f'{sum(analysis.messages_per_topic.values())} messages, {recorded_inputs} inputs '
-        f'recorded, largest deviation from the model {worst_dev:.3g} (m or rad)'))
+        'recording_analyzed', analysis.complete and worst_dev < 1e-9 and as_sent,
+        f'{sum(analysis.messages_per_topic.values())} messages; {len(recorded)} inputs '
+        f'recorded ({primed} priming), {"exactly" if as_sent else "NOT"} as sent; largest '
+        f'deviation of the outputs from the model {worst_dev:.3g} (m or rad)'))
 
 
 def format_report(report: RigReport) -> str:
