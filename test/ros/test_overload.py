@@ -6,17 +6,17 @@ process. Judged by content, not by time:
 
 - /diagnostics says so: ``Input overrun`` turns WARN, with the received rate above the
   processed one and skipped samples counted; it returns to OK once the input slows down;
-- the lag stays bounded, in samples: when the node answers sample i (its stamp), the sender
-  had sent only a few samples more (found from the sender's own checkpoints on the same
-  system clock): the median and the 75th percentile of that lag are within a tenth and a
-  half of the input queue's depth, where a node that solved every sample would sit at that
-  depth (its lag grows until DDS drops the oldest);
+- the lag stays bounded, counted in the node's own solves: between the sending of a sample
+  (from the sender's checkpoints on the same system clock) and its answer, the node answers
+  about one batch of others, where a node that solved every sample would work through its
+  whole backlog (up to the input queue's depth);
 - the newest sample wins: the last sample sent is answered.
 """
 
 from __future__ import annotations
 
 import bisect
+from collections.abc import Callable
 import json
 from pathlib import Path
 import subprocess
@@ -27,6 +27,7 @@ from ros_harness import node_process, probe, RELIABLE_INPUT, statuses
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
+from gear_kinematics.ros.node import MAX_BATCH_SOLVED
 from gear_kinematics.ros.qos import INPUT_DEPTH
 
 OVERRUN = 'gear_kinematics: Input overrun'
@@ -35,16 +36,15 @@ S0_M, STEP_M = 0.45, 1e-7          # as flood_child.py sends them
 FLOOD = Path(__file__).with_name('flood_child.py')
 
 
-def _sent_by(checkpoints: list[list[int]], time_ns: int) -> float:
-    """How many samples the sender had sent by ``time_ns`` (interpolated checkpoints)."""
-    times = [t for _, t in checkpoints]
-    k = bisect.bisect_right(times, time_ns)
-    if k == 0:
-        return 0.0
-    if k == len(times):
-        return float(checkpoints[-1][0])
-    (i0, t0), (i1, t1) = checkpoints[k - 1], checkpoints[k]
-    return i0 + (i1 - i0) * (time_ns - t0) / max(t1 - t0, 1)
+def _send_times(checkpoints: list[list[int]]) -> Callable[[int], float]:
+    """When the sender sent sample i, on the system clock, ns (interpolated checkpoints)."""
+    idx = [i for i, _ in checkpoints]
+
+    def at(i: int) -> float:
+        k = min(max(bisect.bisect_right(idx, i), 1), len(idx) - 1)
+        (i0, t0), (i1, t1) = checkpoints[k - 1], checkpoints[k]
+        return t0 + (t1 - t0) * (i - i0) / max(i1 - i0, 1)
+    return at
 
 
 def test_overload_bounded_lag_and_overrun_diagnostic(tmp_path):
@@ -93,14 +93,21 @@ def test_overload_bounded_lag_and_overrun_diagnostic(tmp_path):
     assert int(values['skipped']) > 0
     assert float(values['received_hz']) > float(values['processed_hz']) > 0.0
     assert 0.0 < float(values['duty_cycle']) <= 1.0 + 1e-9
-    # Lag in samples when each answer was made: a few batches, not the input queue.
+    # The lag, counted in the node's own solves: between the sending of sample i and its
+    # answer, how many other answers did the node publish? A node that solved every sample
+    # would work through its whole backlog first (up to the input queue's depth, hundreds of
+    # solves); one where the newest wins answers within about one batch. Counting solves,
+    # not samples or seconds, makes the bound independent of the flood's rate and of the
+    # machine's speed.
     answered = [(i, t) for i, t in answers if 0 <= i <= last]
     assert len(answered) < 0.9 * report['sent']           # it was past capacity: some skipped
-    lags = [_sent_by(report['checkpoints'], t) - i for i, t in answered]
-    tail = lags[len(lags) // 2:]
-    q = sorted(tail)
-    print(f'answered {len(answered)} of {report["sent"]}, lag p50 {q[len(q) // 2]:.0f} '
-          f'p75 {q[int(0.75 * len(q))]:.0f} p90 {q[int(0.9 * len(q))]:.0f} samples')
-    # A node that solved every sample would sit at the input queue's depth, or beyond.
-    assert q[len(q) // 2] <= INPUT_DEPTH / 10, q[len(q) // 2]
-    assert q[int(0.75 * len(q))] <= INPUT_DEPTH / 2, q[int(0.75 * len(q))]
+    stamps = [t for _, t in answered]
+    sent_at = _send_times(report['checkpoints'])
+    lags = sorted(bisect.bisect_left(stamps, t) - bisect.bisect_right(stamps, sent_at(i))
+                  for i, t in answered[len(answered) // 2:])
+    p50, p90 = lags[len(lags) // 2], lags[int(0.9 * len(lags))]
+    print(f'answered {len(answered)} of {report["sent"]}; lag in solves p50 {p50} p90 {p90} '
+          f'max {lags[-1]}')
+    # Seen here: p50 0-9, p90 8-24; the same node solving every sample: p50 403, p90 863.
+    assert p50 <= 2 * MAX_BATCH_SOLVED, lags[-20:]
+    assert p90 <= INPUT_DEPTH / 10, lags[-20:]
