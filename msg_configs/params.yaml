@@ -48,6 +48,13 @@
     diagnostic_updater:
       # period of /diagnostics (and of the input rate windows), s
       period: 1.0
+    # live view: port of the embedded Foxglove WebSocket server (ws://<foxglove_host>:<port>,
+    # e.g. 8765 as make run sets it); 0 or empty: off
+    foxglove_port: 0
+    # live view: address the server binds; loopback only, as it has no authentication
+    foxglove_host: 127.0.0.1
+    # status line on stdout about once a second: true, false or auto (when stdout is a TTY)
+    console_status: auto
     # the standard parameter: follow /clock; every stamp is then sim time
     use_sim_time: false
     # rclpy's standard parameter (every node): serve ~/get_type_description

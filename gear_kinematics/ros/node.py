@@ -22,7 +22,7 @@ import statistics
 import sys
 import threading
 import time
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, TYPE_CHECKING
 
 from diagnostic_msgs.msg import DiagnosticArray
 import rclpy
@@ -59,6 +59,7 @@ from gear_kinematics.model.kinematics import d2_mm, solve_scalar
 from gear_kinematics.model.topology import MOBILE_JOINTS
 from gear_kinematics.ros import diagnostics as health
 from gear_kinematics.ros import endpoints, parameters, qos
+from gear_kinematics.ros.console import StatusLine
 from gear_kinematics.ros.input_loop import (
     InputLoop,
     SPIN_PERIOD_S,
@@ -79,6 +80,9 @@ from gear_kinematics.wire.encode import (
 )
 from gear_kinematics.wire.joint_state_input import read_actuator
 from gear_kinematics.wire.si import JOINT_NAMES, M_PER_MM, state_si
+
+if TYPE_CHECKING:
+    from gear_kinematics.ros.live import LiveView
 
 NODE_NAME = 'gear_kinematics'
 HARDWARE_ID = 'landing_gear_retraction_linkage'
@@ -153,6 +157,8 @@ class GearKinematicsNode(Node):
         self.configured = False
         self.input_subscription: Subscription | None = None
         self._recorder: Any = None
+        self._live: LiveView | None = None
+        self._console: StatusLine | None = None
         self._activation_timers: list[Any] = []
         self._publishers_made: list[Publisher] = []
         self._qos_events = endpoints.QosEvents()
@@ -241,6 +247,7 @@ class GearKinematicsNode(Node):
             If a QoS override of the input is invalid (one line).
         """
         self._reset_state()
+        self._open_views()
         timers = self._activation_timers
         if self.mode == 'generate':
             self._law_start_ns: int | None = None
@@ -347,6 +354,8 @@ class GearKinematicsNode(Node):
                 self._joint_states = JointStateTemplate(JOINT_NAMES, self.frame_id)
                 self._joints = JointTrajectoryTemplate(MOBILE_JOINTS, self.frame_id)
                 self._markers.frame_id = self.frame_id
+                if self._live is not None:
+                    self._live.frame_id = self.frame_id
             elif param.name in ('hold_s', 'loop'):
                 self.law = StrokeLaw(self.geometry, self._float('hold_s'),
                                      self.get_parameter('loop').value)
@@ -406,6 +415,10 @@ class GearKinematicsNode(Node):
         if recorder is not None:
             for data in batch:  # bad input is data too
                 recorder.write(self._input_topic, data, now_ns)
+        live = self._live
+        if live is not None:
+            for data in batch:
+                live.publish(self._input_topic, data, now_ns)
         window = self._window
         window.received += len(batch)
         topic_status = self._topic_status
@@ -512,6 +525,10 @@ class GearKinematicsNode(Node):
         if recorder is not None:
             recorder.write(self._joint_states_topic, joint_states, now_ns)
             recorder.write(self._joints_topic, joints, now_ns)
+        live = self._live
+        if live is not None:
+            live.publish(self._joint_states_topic, joint_states, now_ns)
+            live.publish(self._joints_topic, joints, now_ns)
         last_marker = self._last_marker_ns
         if last_marker is None or now_ns - last_marker >= _MARKER_PERIOD_NS \
                 or now_ns < last_marker:
@@ -536,6 +553,11 @@ class GearKinematicsNode(Node):
                 or levels.get(health.TRANSMISSION_B) != health.transmission_b_level(
                     lim, solution.mu_B_deg)):
             self._publish_diagnostics()
+        if live is not None:
+            live.update(state, health.dyad_level(lim, solution.d2_mm, solution.mu_H_deg),
+                        now_ns, stamp)
+        if self._console is not None:
+            self._console.sample(s_mm, solution.d2_mm, solution.mu_H_deg, self._gear_position)
         return True
 
     def _publish_gear_position(self, position: str) -> None:
@@ -562,6 +584,8 @@ class GearKinematicsNode(Node):
 
     def _set_status(self, status: health.Status) -> None:
         self._statuses[status.name] = status
+        if self._console is not None:
+            self._console.set_status(status)
         if status.name == health.INPUT:
             position = dict(status.values)[health.GEAR_POSITION_KEY]
             if position != self._gear_position:
@@ -647,8 +671,11 @@ class GearKinematicsNode(Node):
                 for name in sorted(self._parameters)}  # rclpy's declared parameters
 
     def _record(self, topic: str, data: bytes, now_ns: int) -> None:
+        """Record a published message and serve it to the live view, if either is on."""
         if self._recorder is not None:
             self._recorder.write(topic, data, now_ns)
+        if self._live is not None:
+            self._live.publish(topic, data, now_ns)
 
     def _check_recorder(self, *, publish: bool) -> None:
         """Raise the recorder's status; log its first error once. Publishing goes on."""
@@ -673,8 +700,58 @@ class GearKinematicsNode(Node):
         else:
             self._statuses[health.RECORDER] = status
 
+    # Live view and status line ------------------------------------------------------------
+
+    def _open_views(self) -> None:
+        """Open the status line and the live view, as their parameters say.
+
+        The terminal status line (ros/console.py) if console_status; the live view
+        (ros/live.py: every topic to Foxglove clients) if foxglove_port is set. A server
+        that cannot start (its port in use, say) is one error line, and the node goes on
+        without it: publishing and recording are its job, the live view a window.
+        """
+        if parameters.console_status(self):
+            recording = bool(self.get_parameter('record_path').value)
+            self._console = StatusLine(
+                mode=self.mode, limits=self._limits, stream=sys.stdout,
+                recorded=self._messages_recorded if recording else None)
+        port = parameters.foxglove_port(self)
+        if port is None:
+            return
+        from gear_kinematics.ros.live import LiveTopic, LiveView, LiveViewError, sdk_log_to
+        served = [LiveTopic.of_type(pub.topic_name, type_name,
+                                    latched=pub is self._pub_gear_position)
+                  for pub, type_name in ((self._pub_joint_states, msgdefs.JOINT_STATE),
+                                         (self._pub_joints, msgdefs.MULTI_DOF_JOINT_TRAJECTORY),
+                                         (self._pub_markers, msgdefs.MARKER_ARRAY),
+                                         (self._pub_diagnostics, msgdefs.DIAGNOSTIC_ARRAY),
+                                         (self._pub_gear_position, msgdefs.STRING))]
+        input_type = (msgdefs.JOINT_STATE if self.mode == 'subscribe'
+                      and self.input_type == INPUT_JOINT_STATE else msgdefs.FLOAT64)
+        served.append(LiveTopic.of_type(self._input_topic, input_type))
+        try:
+            self._live = LiveView(host=self.get_parameter('foxglove_host').value, port=port,
+                                  topics=served, frame_id=self.frame_id,
+                                  geometry=self.geometry, log=sdk_log_to(self.get_logger()))
+        except LiveViewError as exc:
+            self.get_logger().error(f'live view off: {exc}')
+            return
+        self.get_logger().info(f'live view at {self._live.url} (Foxglove app: Open connection, '
+                               'Foxglove WebSocket)')
+
+    def _messages_recorded(self) -> int:
+        """Messages recorded so far (read by the status line's thread)."""
+        recorder = self._recorder
+        return 0 if recorder is None else sum(recorder.stats.written.values())
+
     def close(self) -> None:
-        """Finish the recording, if any: summary, indexes and metadata.yaml."""
+        """Finish the recording, if any (summary, indexes, metadata.yaml); stop the views."""
+        console, self._console = self._console, None
+        if console is not None:
+            console.close()
+        live, self._live = self._live, None
+        if live is not None:
+            live.close()
         if self._recorder is not None:
             self._recorder.close()
             self._recorder = None

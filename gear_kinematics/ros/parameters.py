@@ -9,6 +9,8 @@ double. rclpy's private parameter overrides are never touched.
 
 from __future__ import annotations
 
+import sys
+
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -38,7 +40,8 @@ FLOAT_RANGES: dict[str, tuple[float, float]] = {
 FIXED_WHILE_CONFIGURED = ('mode', 'config', 'rate_hz', 'record_path', 'rate_window_s',
                           'input_type', 'diagnostic_updater.period', 'input_rate.min_hz',
                           'input_rate.max_hz', 'input_rate.tolerance', 'input_rate.window_size',
-                          'input_delay.min_s', 'input_delay.max_s')
+                          'input_delay.min_s', 'input_delay.max_s', 'foxglove_port',
+                          'foxglove_host', 'console_status')
 #: The values of input_type: a length (std_msgs/Float64, m) or a stamped JointState.
 INPUT_LENGTH, INPUT_JOINT_STATE = 'length', 'joint_state'
 #: Default of diagnostic_updater.period, s (diagnostic_updater's own default).
@@ -111,6 +114,17 @@ def declare(node: Node, *, fixed: bool = True) -> None:
     node.declare_parameter('diagnostic_updater.period', DIAGNOSTIC_PERIOD_S, _descriptor(
         'period of /diagnostics and of the input rate windows, s', read_only=fixed,
         float_range='diagnostic_updater.period'))
+    node.declare_parameter('foxglove_port', 0, ParameterDescriptor(
+        description='live view: port of the embedded Foxglove WebSocket server; 0 or empty: '
+                    'off', read_only=fixed, dynamic_typing=True))
+    node.declare_parameter('foxglove_host', '127.0.0.1', _descriptor(
+        'live view: address the server binds (loopback: it has no authentication)',
+        read_only=fixed))
+    node.declare_parameter('console_status', 'auto', ParameterDescriptor(
+        description='print a status line about once a second: true, false or auto (when '
+                    'stdout is a terminal)', read_only=fixed, dynamic_typing=True))
+    foxglove_port(node)
+    console_status(node)
     mode = node.get_parameter('mode').value
     if mode not in ('generate', 'subscribe'):
         raise InvalidParameterValueException('mode', mode,
@@ -119,6 +133,38 @@ def declare(node: Node, *, fixed: bool = True) -> None:
     if input_type not in (INPUT_LENGTH, INPUT_JOINT_STATE):
         raise InvalidParameterValueException(
             'input_type', input_type, f'expected {INPUT_LENGTH!r} or {INPUT_JOINT_STATE!r}')
+
+
+def foxglove_port(node: Node) -> int | None:
+    """The live view's port from ``foxglove_port``; None for 0 or empty (off).
+
+    Raises
+    ------
+    InvalidParameterValueException
+        For anything but an integer 0-65535 or an empty string.
+    """
+    from gear_kinematics.ros.live import port_from_parameter
+    value = node.get_parameter('foxglove_port').value
+    try:
+        return port_from_parameter(value)
+    except ValueError as exc:
+        raise InvalidParameterValueException('foxglove_port', value, str(exc)) from None
+
+
+def console_status(node: Node) -> bool:
+    """Whether ``console_status`` asks for the status line (auto: stdout is a terminal).
+
+    Raises
+    ------
+    InvalidParameterValueException
+        For anything but true, false or 'auto'.
+    """
+    from gear_kinematics.ros.console import wanted
+    value = node.get_parameter('console_status').value
+    try:
+        return wanted(value, sys.stdout)
+    except ValueError as exc:
+        raise InvalidParameterValueException('console_status', value, str(exc)) from None
 
 
 def coerce(params: list[Parameter]) -> list[Parameter]:
