@@ -408,8 +408,6 @@ class LiveView:
             last = self._latched.get(topic)
             if last is not None:
                 self._channels[topic].log(last[0], log_time=last[1])
-            if topic in (SCENE_TOPIC, TRANSFORMS_TOPIC):
-                self._last_scene_ns = None  # a new viewer gets the scene at the next sample
 
     def _positions_m(self, state: StateSI) -> dict[str, tuple[float, float]]:
         where = dict(self._fixed_m)
