@@ -24,10 +24,13 @@ $(STAMP): requirements.txt setup.py package.xml
 	touch $(STAMP)
 
 # The main job: the node on the embedded Table 2 geometry, generate mode, recording into
-# recordings/<timestamp>/, until Ctrl-C.
+# recordings/<timestamp>/ and serving the live view on FOXGLOVE_PORT, until Ctrl-C.
+FOXGLOVE_PORT ?= 8765
 run: setup
+	@echo "Live view: in the Foxglove app, Open connection, Foxglove WebSocket," \
+		"ws://127.0.0.1:$(FOXGLOVE_PORT); layout: msg_configs/foxglove_layout.json"
 	$(PY) -m gear_kinematics.ros.node --ros-args \
-		-p record_path:=recordings/$$(date +%Y%m%d-%H%M%S)
+		-p record_path:=recordings/$$(date +%Y%m%d-%H%M%S) -p foxglove_port:=$(FOXGLOVE_PORT)
 
 lint: setup
 	$(VENV)/bin/ruff check gear_kinematics test bench setup.py
