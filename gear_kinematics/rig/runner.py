@@ -44,7 +44,7 @@ from gear_kinematics.rig.mock_actuator import (
 from gear_kinematics.rig.monitor import Decoded, Monitor
 from gear_kinematics.ros import diagnostics as health
 from gear_kinematics.wire import topics
-from gear_kinematics.wire.si import JOINT_NAMES, M_PER_MM
+from gear_kinematics.wire.si import M_PER_MM
 
 NODE_PREFIX = 'gear_kinematics: '
 FAULT = health.FAULT
@@ -455,13 +455,11 @@ def _judge_recording(report: RigReport, geometry: Geometry, run: RigRun, record_
         report.checks.append(Check('recording_analyzed', False, str(exc)))
         return
     report.analysis = analysis.json_dict()
-    # actuator_ab of joint_states is left out here: analyze pairs it with the latest input
-    # logged at or before it, which a batch of inputs the node took at once (one log time)
-    # defeats. The live check pairs every answer with its own sample instead.
+    # Every output against the model at the input it was logged after (the node logs each
+    # solved input at a time of its own, just before its outputs).
     deviations = [d.max_abs_error for group in (analysis.joint_states_deviation,
                                                 analysis.joints_deviation)
-                  for name, d in group.items()
-                  if d.max_abs_error is not None and name != JOINT_NAMES[0]]
+                  for d in group.values() if d.max_abs_error is not None]
     worst_dev = max(deviations, default=math.inf)
     recorded = [] if lengths is None else [float(v) for v in lengths.columns['data'][:, 0]]
     primed = 0

@@ -411,26 +411,26 @@ class GearKinematicsNode(Node):
             ``time.perf_counter_ns()`` when taking began: the callback path's start.
         """
         now_ns = self.now_ns()
-        recorder = self._recorder
-        if recorder is not None:
-            for data in batch:  # bad input is data too
-                recorder.write(self._input_topic, data, now_ns)
-        live = self._live
-        if live is not None:
-            for data in batch:
-                live.publish(self._input_topic, data, now_ns)
         window = self._window
         window.received += len(batch)
         topic_status = self._topic_status
         if topic_status is not None:
             topic_status.frequency.count += len(batch)
         behind = len(batch) > MAX_BATCH_SOLVED
-        if behind:
+        if behind:  # skipped samples are recorded all the same: bad or late input is data too
+            for data in batch[:-1]:
+                self._record(self._input_topic, data, now_ns)
             batch = batch[-1:]
         paths = window.paths_ns
+        log_ns = now_ns
         for i, data in enumerate(batch):
             window.processed += 1
-            self._take_one(data, now_ns if i == 0 else self.now_ns())
+            solve_ns = now_ns if i == 0 else self.now_ns()
+            # Each solved input is recorded at a time of its own, just before its outputs,
+            # so that a reader pairs every output with its input by log time.
+            log_ns = max(solve_ns, log_ns + 1) if i else solve_ns
+            self._record(self._input_topic, data, log_ns)
+            self._take_one(data, solve_ns, log_ns)
             done_ns = time.perf_counter_ns()
             took_ns = done_ns - entry_ns
             entry_ns = done_ns
@@ -440,7 +440,7 @@ class GearKinematicsNode(Node):
         if behind and self._published_levels.get(health.OVERRUN) != health.WARN:
             self._set_status(self._overrun_status(reset=False))  # now, not at the next tick
 
-    def _take_one(self, data: bytes, now_ns: int) -> None:
+    def _take_one(self, data: bytes, now_ns: int, log_ns: int) -> None:
         stamp_ns = now_ns
         s_dot_m_s: float | None = None
         if self.input_type == INPUT_JOINT_STATE:
@@ -469,7 +469,7 @@ class GearKinematicsNode(Node):
         sample = self.estimator.update(now_ns * 1e-9, s_m / M_PER_MM)
         if s_dot_m_s is not None:
             sample = sample._replace(s_dot_mm_s=s_dot_m_s / M_PER_MM)
-        if self._update(now_ns, sample, stamp_ns):
+        if self._update(now_ns, sample, stamp_ns, log_ns):
             self._last_input_ns = now_ns
 
     def _reject(self, reason: str) -> None:
@@ -495,13 +495,16 @@ class GearKinematicsNode(Node):
 
     # The update -------------------------------------------------------------------------
 
-    def _update(self, now_ns: int, sample: ActuatorSample, stamp_ns: int | None = None) -> bool:
+    def _update(self, now_ns: int, sample: ActuatorSample, stamp_ns: int | None = None,
+                log_ns: int | None = None) -> bool:
         """Solve one sample and publish it; False if the mechanism cannot assemble there.
 
         The outputs are stamped ``stamp_ns`` (the input's own stamp, for stamped input) or
-        ``now_ns``; they are recorded at ``now_ns``.
+        ``now_ns``; they are recorded at ``log_ns`` (default ``now_ns``): the log time of
+        their input.
         """
         stamp = now_ns if stamp_ns is None else stamp_ns
+        log_ns = now_ns if log_ns is None else log_ns
         try:
             solution = solve_scalar(self.geometry, sample.s_mm, sample.s_dot_mm_s,
                                     sample.s_ddot_mm_s2)
@@ -523,12 +526,12 @@ class GearKinematicsNode(Node):
         self._pub_joints.publish(joints)
         recorder = self._recorder
         if recorder is not None:
-            recorder.write(self._joint_states_topic, joint_states, now_ns)
-            recorder.write(self._joints_topic, joints, now_ns)
+            recorder.write(self._joint_states_topic, joint_states, log_ns)
+            recorder.write(self._joints_topic, joints, log_ns)
         live = self._live
         if live is not None:
-            live.publish(self._joint_states_topic, joint_states, now_ns)
-            live.publish(self._joints_topic, joints, now_ns)
+            live.publish(self._joint_states_topic, joint_states, log_ns)
+            live.publish(self._joints_topic, joints, log_ns)
         last_marker = self._last_marker_ns
         if last_marker is None or now_ns - last_marker >= _MARKER_PERIOD_NS \
                 or now_ns < last_marker:
