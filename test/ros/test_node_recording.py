@@ -234,3 +234,49 @@ def test_offline_tools_on_a_node_recording(tmp_path):
     written = {Path(line).name for line in figures.stdout.split()}
     assert {'fig13_trajectories_compared.png', 'fig14_velocity_compared.png',
             'fig15_acceleration_compared.png'} <= written
+
+
+def test_inputs_taken_in_a_batch_pair_with_their_own_outputs(tmp_path):
+    """Bursts the node takes at once are recorded so that analyze pairs each output with its input.
+
+    Bursts of 12 samples back to back (raw CDR, microseconds apart) are taken by the node in
+    one wake-up and all solved (no more than MAX_BATCH_SOLVED waited). Each solved input is
+    logged at a time of its own just before its outputs; with one log time for the whole
+    batch, analyze paired the first outputs with the batch's last input and reported one
+    sample step (0.1 mm here) as a deviation from the model.
+    """
+    import json
+
+    from gear_kinematics.ros.node import MAX_BATCH_SOLVED
+    from gear_kinematics.wire.encode import float64_cdr
+    burst, bursts = 12, 20
+    assert burst <= MAX_BATCH_SOLVED
+    bag = tmp_path / 'bag'
+    sent = [0.45 + 1e-4 * k for k in range(burst * bursts)]
+    with probe() as p, node_process(tmp_path, {'mode': 'subscribe', **RELIABLE_INPUT,
+                                               'record_path': str(bag),
+                                               'input_timeout_s': 30.0}) as node:
+        js = p.subscribe(JointState, 'joint_states')
+        pub = p.node.create_publisher(Float64, 'actuator/length', 1000)
+        assert p.spin_until(lambda: pub.get_subscription_count() > 0, START_S), node.output()
+        prime = float64_cdr(0.445)
+        assert p.spin_until(lambda: pub.publish(prime) or any(
+            abs(m.position[0] - 0.445) < 1e-12 for _, m in js), START_S), node.output()
+        for b in range(bursts):
+            for s_m in sent[b * burst:(b + 1) * burst]:
+                pub.publish(float64_cdr(s_m))
+            last = sent[(b + 1) * burst - 1]
+            assert p.spin_until(lambda last=last: any(abs(m.position[0] - last) < 1e-12
+                                                      for _, m in js), WAIT_S), node.output()
+        code, _ = node.stop(signal.SIGINT)
+    assert code == 0
+    answered = [m.position[0] for _, m in js if abs(m.position[0] - 0.445) > 1e-12]
+    assert answered == pytest.approx(sent, abs=1e-12)   # every sample of every burst solved
+    result = subprocess.run([sys.executable, '-m', 'gear_kinematics.cli', 'analyze', str(bag),
+                             '--json'], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    for group in report['max_deviation'].values():
+        for deviation in group.values():
+            error = deviation.get('max_abs_error_m', deviation.get('max_abs_error_rad'))
+            assert error is not None and error < 1e-9, report['max_deviation']
