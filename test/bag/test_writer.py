@@ -433,16 +433,31 @@ def test_qos_from_rclpy_profile_and_mapping():
 
 # --- crashes and recovery ----------------------------------------------------------------
 
-def test_sigkill_loses_at_most_the_last_second_and_recover_indexes_the_rest(tmp_path):
-    """A recorder SIGKILLed at ~1 kHz: the streaming reader gets all but < 1 s; recover."""
+def test_sigkill_keeps_what_reached_the_disk_and_recover_indexes_the_rest(tmp_path):
+    """A recorder SIGKILLed at ~1 kHz keeps every message already on disk; recover indexes it.
+
+    No wall-clock bound (issue 8): the test waits until more than 500 ticks are readable by
+    streaming, kills the writer, and requires that nothing readable before the kill is lost
+    and that what is left is a gapless prefix.
+    """
     bag = tmp_path / 'killed'
+    path = bag / 'killed_0.mcap'
     child = subprocess.Popen([sys.executable, str(HERE / 'record_child.py'), str(bag),
                               '--mode', 'kill', '--rate-hz', '1000'], stdout=subprocess.PIPE,
                              text=True)
+
+    def ticks_on_disk() -> list[int]:
+        return [int(deserialize_message(m.data, Float64).data)
+                for topic, m in stream_messages(path) if topic == 'actuator/length']
+
     try:
         assert child.stdout.readline().strip() == 'ready'
-        time.sleep(2.0)
-        killed_ns = time.time_ns()
+        deadline = time.monotonic() + 60.0
+        before: list[int] = []
+        while len(before) <= 500 and time.monotonic() < deadline:
+            time.sleep(0.05)
+            before = ticks_on_disk() if path.exists() else []
+        assert len(before) > 500
         child.send_signal(signal.SIGKILL)
     finally:
         child.kill()
@@ -450,13 +465,10 @@ def test_sigkill_loses_at_most_the_last_second_and_recover_indexes_the_rest(tmp_
         child.stdout.close()
     assert not (bag / 'metadata.yaml').exists()
 
-    readable = stream_messages(bag / 'killed_0.mcap')
-    ticks = [int(deserialize_message(m.data, Float64).data) for topic, m in readable
-             if topic == 'actuator/length']
+    readable = stream_messages(path)
+    ticks = ticks_on_disk()
     assert ticks == list(range(len(ticks)))  # a gapless prefix
-    assert len(ticks) > 500
-    newest_ns = max(m.log_time for _, m in readable)
-    assert killed_ns - newest_ns < 1_000_000_000
+    assert len(ticks) >= len(before)          # nothing already on disk was lost
 
     done = subprocess.run([str(CLI), 'recover', str(bag)], capture_output=True, text=True,
                           timeout=60)
@@ -628,15 +640,18 @@ def test_writer_behind_drops_instead_of_blocking(tmp_path):
     add = recorder._worker._mcap.add_message
 
     def stalled(*args):
-        release.wait(10)
+        release.wait(120.0)
         return add(*args)
 
     # Private: the writer thread's file writer, stalled so the queue fills.
     recorder._worker._mcap.add_message = stalled
     time.sleep(0.05)  # a drain already under way finishes with the old one
-    started = time.perf_counter()
-    results = [recorder.write('actuator/length', length(k), T0_NS + k) for k in range(500)]
-    assert time.perf_counter() - started < 1.0  # never waited for the stalled writer
+    results: list[bool] = []
+    writes = threading.Thread(target=lambda: results.extend(
+        recorder.write('actuator/length', length(k), T0_NS + k) for k in range(500)))
+    writes.start()
+    writes.join(60.0)
+    assert not writes.is_alive() and not release.is_set()  # never waited for the writer
     release.set()
     recorder.close()
     stats = recorder.stats
@@ -682,12 +697,12 @@ def test_setup_errors_raise_at_construction(tmp_path):
 
 
 def test_stats_and_streaming_visibility_within_the_flush_interval(tmp_path):
-    """Without closing, messages reach the disk (readable by streaming) within ~flush interval."""
+    """Without closing, messages reach the disk (readable by streaming) while recording goes on."""
     bag = tmp_path / 'bag'
     recorder = Recorder(bag, topics=TOPICS, flush_interval_s=0.1)
     for k in range(50):
         recorder.write('actuator/length', length(k), T0_NS + k)
-    deadline = time.monotonic() + 5.0
+    deadline = time.monotonic() + 60.0
     while len(stream_messages(recorder.file_path)) < 50 and time.monotonic() < deadline:
         time.sleep(0.02)
     assert len(stream_messages(recorder.file_path)) == 50

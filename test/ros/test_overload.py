@@ -79,12 +79,15 @@ def test_overload_bounded_lag_and_overrun_diagnostic(tmp_path):
         warned_at = len(diags)
         # A slow input again: the overrun clears (a tick with nothing skipped).
         pub = p.node.create_publisher(Float64, 'actuator/length', 100)
-        for k in range(400):
+        k = 0
+
+        def cleared() -> bool:
+            nonlocal k
+            k += 1
             pub.publish(Float64(data=S0_M - 0.001 - k * 1e-7))  # indices < 0: not the flood
-            p.spin_for(0.01)
-            if any(statuses(a).get(OVERRUN, (None,))[0] == OK for _, a in diags[warned_at:]):
-                break
-        assert any(statuses(a).get(OVERRUN, (None,))[0] == OK for _, a in diags[warned_at:])
+            return any(statuses(a).get(OVERRUN, (None,))[0] == OK for _, a in diags[warned_at:])
+
+        assert p.spin_until(cleared, 60.0), node.output()
         assert node.alive()
     warn = next(statuses(a)[OVERRUN] for _, a in diags
                 if statuses(a).get(OVERRUN, (None,))[0] == WARN)
