@@ -23,7 +23,7 @@ import numpy.typing as npt
 from gear_kinematics.errors import AssemblyError, Loop
 from gear_kinematics.model.dyad import d2_extremes
 from gear_kinematics.model.geometry import block_offsets, BRANCH_SIGN, Geometry, SolverConstants
-from gear_kinematics.model.kinematics import solve_stations
+from gear_kinematics.model.kernel import solve_stations
 from gear_kinematics.model.topology import BLOCK_JOINTS, DYAD_JOINT, STORAGE_ORDER
 
 FloatArray = npt.NDArray[np.float64]

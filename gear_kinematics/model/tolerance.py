@@ -37,7 +37,7 @@ from gear_kinematics.model.dyad import (
     reach_times_s,
 )
 from gear_kinematics.model.geometry import Geometry
-from gear_kinematics.model.kinematics import solve_stations
+from gear_kinematics.model.kernel import solve_stations
 from gear_kinematics.model.sensitivity import (
     batch_constants,
     critical_stations,

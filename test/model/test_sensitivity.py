@@ -219,7 +219,7 @@ def test_batched_constants_solve_each_row_as_its_own_geometry() -> None:
     The rows' constants (block offsets of Eqs. 7-18, 24-27 included) come from
     batch_constants, gk.solve's from the Geometry: the full state must agree.
     """
-    from gear_kinematics.model.kinematics import solve_stations
+    from gear_kinematics.model.kernel import solve_stations
     from gear_kinematics.model.sensitivity import batch_constants
     rng = np.random.default_rng(13)
     nominal = parameter_values(TABLE2)
@@ -249,7 +249,7 @@ def test_batched_constants_solve_each_row_as_its_own_geometry() -> None:
 
 def test_a_failing_row_is_masked_not_raised() -> None:
     """solve_stations reports assembly failures in its mask; the other rows are intact."""
-    from gear_kinematics.model.kinematics import solve_stations
+    from gear_kinematics.model.kernel import solve_stations
     from gear_kinematics.model.sensitivity import batch_constants
     nominal = parameter_values(TABLE2)
     values = {p: np.array([[v], [v]]) for p, v in nominal.items()}
