@@ -41,7 +41,7 @@ test: setup lint
 
 bench: setup
 	$(PY) bench/bench_solve.py
-	$(PY) bench/bench_node.py --rounds 3 --record
+	$(PY) bench/bench_node.py --rounds 3
 	$(PY) bench/bench_node.py --capacity
 	$(PY) bench/bench_recorder.py
 	$(PY) bench/bench_analyze.py

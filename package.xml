@@ -9,6 +9,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
@@ -30,6 +31,9 @@
        offline reader cannot read in bulk: a run-time dependency. It has no rosdep key yet;
        install it with pip (pinned in requirements.txt) until one exists. -->
   <exec_depend>python3-rosbags</exec_depend>
+  <!-- foxglove-sdk serves the live view (foxglove_port; off by default, imported only when
+       on). No rosdep key either: pip, pinned in requirements.txt. -->
+  <exec_depend>python3-foxglove-sdk</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

@@ -52,6 +52,14 @@ class UsageError(GearKinematicsError):
     """A command-line value that cannot be used."""
 
 
+class RigError(GearKinematicsError):
+    """The rig could not run (the node did not start, bad options)."""
+
+
+class LiveViewError(GearKinematicsError):
+    """The live view cannot start (the port is in use, the host cannot be bound)."""
+
+
 class InputMessageError(GearKinematicsError):
     """An input message the node cannot take (malformed CDR, a joint missing, bad lengths)."""
 

@@ -15,7 +15,7 @@ analyzers:
     input:
       type: diagnostic_aggregator/GenericAnalyzer
       path: Actuator input
-      contains: [': Actuator input', 'actuator/length topic status',
+      contains: [': Actuator input', ': Input overrun', 'actuator/length topic status',
                  'actuator/joint_states topic status']
     communication:
       type: diagnostic_aggregator/GenericAnalyzer

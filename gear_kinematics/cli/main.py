@@ -82,9 +82,8 @@ def format_dyad_report(report: DyadReport) -> str:
 
 def _cmd_dyad(args: argparse.Namespace) -> int:
     from gear_kinematics.cli import tolerance
-    if tolerance.wants_tolerance(args):
-        return tolerance.run_dyad_tolerance(args)
-    geometry = load_geometry(args.config)
+    sizing = tolerance.dyad_tolerance(args) if tolerance.wants_tolerance(args) else None
+    geometry = load_geometry(args.config) if sizing is None else sizing.geometry
     report = analyse_dyad(geometry, args.gamma_min)
     if args.plot:
         from gear_kinematics.offline.figures import plot_dyad_domain
@@ -93,9 +92,11 @@ def _cmd_dyad(args: argparse.Namespace) -> int:
         except OSError as exc:
             raise UsageError(f'cannot write {args.plot}: {exc.strerror or exc}') from None
     if args.json:
-        print(json.dumps(report.json_dict()))
+        print(json.dumps({**report.json_dict(), **(sizing.json if sizing else {})}))
     else:
         print(format_dyad_report(report))
+        if sizing is not None:
+            print(sizing.text)
         if args.plot:
             print(f'  design domain plotted to {args.plot}')
     return 0
@@ -144,11 +145,9 @@ def build_parser() -> argparse.ArgumentParser:
     dyad.set_defaults(func=_cmd_dyad)
 
     # One module of cli/ per further command, each with register(commands, config_help).
-    from gear_kinematics.cli import analyze, compare, plot, recover
-    for command in (compare, plot, analyze, recover, tolerance):
+    from gear_kinematics.cli import analyze, compare, plot, recover, rig
+    for command in (compare, plot, analyze, recover, rig, tolerance):
         command.register(sub, config_help)
-    from gear_kinematics.cli.rig import add_rig_parser
-    add_rig_parser(sub, config_help)
     return parser
 
 

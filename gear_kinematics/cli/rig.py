@@ -10,10 +10,10 @@ import random
 from typing import Any
 
 from gear_kinematics.cli.argtypes import bounded
+from gear_kinematics.errors import RigError
 from gear_kinematics.rig.runner import (
     DEFAULT_MAX_LATENCY_MS,
     format_report,
-    RigError,
     RigOptions,
     run_rig,
 )
@@ -23,15 +23,15 @@ _NON_NEGATIVE = bounded(float, low=0.0)
 _PROBABILITY = bounded(float, low=0.0, high=1.0, high_open=True, what='a probability')
 
 
-def add_rig_parser(sub: Any, config_help: str) -> None:
+def register(sub: Any, config_help: str) -> None:
     """Register `gear-kinematics rig`."""
     rig = sub.add_parser(
         'rig', help='run the node end to end with a mock actuator and monitor',
         description='The node end to end in a mock test rig: a mock LVDT on actuator/length, '
         'a monitor of every output, the recording analysed. The latency runs from the '
-        "middleware's source timestamp of each sample to the received timestamp of its "
-        "joint_states answer, so the rig's own work does not enter it. Exit 0 only if every "
-        'check held.')
+        "system clock just before each sample's publish to the middleware's received "
+        "timestamp of its joint_states answer, so the rig's own work does not enter it. "
+        'Exit 0 only if every check held.')
     rig.add_argument('--duration', metavar='S', type=_POSITIVE, default=None,
                      help='run time (default: one retract-extend cycle with its holds)')
     rig.add_argument('--rate', metavar='HZ', type=_POSITIVE, default=100.0,
@@ -54,10 +54,10 @@ def add_rig_parser(sub: Any, config_help: str) -> None:
     rig.add_argument('--keep-domain', action='store_true',
                      help='use the current ROS_DOMAIN_ID instead of a private random one')
     rig.add_argument('--json', action='store_true', help='print the summary as JSON')
-    rig.set_defaults(func=cmd_rig)
+    rig.set_defaults(func=run)
 
 
-def cmd_rig(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     """Run the rig; exit 0 if every check held, 1 if one failed."""
     if args.record and Path(args.record).exists() and any(Path(args.record).iterdir()):
         raise RigError(f'--record {args.record}: directory exists and is not empty')

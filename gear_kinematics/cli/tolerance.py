@@ -12,12 +12,11 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from gear_kinematics.cli.argtypes import bounded
 from gear_kinematics.errors import UsageError
 from gear_kinematics.model.config import Config, load_config, TOLERANCES_CONFIG_NAME
-from gear_kinematics.model.dyad import analyse_dyad
 from gear_kinematics.model.geometry import Geometry
 from gear_kinematics.model.sensitivity import (
     PARAMETERS,
@@ -236,9 +235,16 @@ def wants_tolerance(args: argparse.Namespace) -> bool:
     return bool(args.tolerance)
 
 
-def run_dyad_tolerance(args: argparse.Namespace) -> int:
-    """Run ``gear-kinematics dyad --tolerance``: the dyad report and the pair for a yield."""
-    from gear_kinematics.cli.main import format_dyad_report
+class DyadSizing(NamedTuple):
+    """What `dyad --tolerance` adds to the dyad report: the geometry, and the pair for a yield."""
+
+    geometry: Geometry
+    json: dict[str, Any]
+    text: str
+
+
+def dyad_tolerance(args: argparse.Namespace) -> DyadSizing:
+    """Size the dyad for a yield (``gear-kinematics dyad --tolerance``)."""
     yield_target = DEFAULT_YIELD if args.yield_target is None else args.yield_target
     samples = DEFAULT_SIZING_SAMPLES if args.samples is None else args.samples
     seed = 0 if args.seed is None else args.seed
@@ -247,26 +253,13 @@ def run_dyad_tolerance(args: argparse.Namespace) -> int:
     if args.gamma_min is not None:
         import dataclasses
         geometry = dataclasses.replace(geometry, gamma_min_deg=args.gamma_min)
-    report = analyse_dyad(geometry)
     try:
         sizing = size_dyad_for_yield(geometry, tolerances, yield_target, samples=samples,
                                      seed=seed)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    if args.plot:
-        from gear_kinematics.offline.figures import plot_dyad_domain
-        try:
-            plot_dyad_domain(report, args.plot)
-        except OSError as exc:
-            raise UsageError(f'cannot write {args.plot}: {exc.strerror or exc}') from None
-    if args.json:
-        print(json.dumps({**report.json_dict(), 'tolerance': sizing.json_dict()}))
-    else:
-        print(format_dyad_report(report))
-        print(format_yield_sizing(sizing, tolerances))
-        if args.plot:
-            print(f'  design domain plotted to {args.plot}')
-    return 0
+    return DyadSizing(geometry, {'tolerance': sizing.json_dict()},
+                      format_yield_sizing(sizing, tolerances))
 
 
 def add_dyad_tolerance_flags(dyad: argparse.ArgumentParser) -> None:

@@ -200,7 +200,8 @@ def times_at_delta_s(sweep: DeltaSweep, target_rad: Any) -> Any:
     beta = sweep.delta0_rad + turn - sweep.delta_off_rad
     s = np.hypot(sweep.C_x_mm + sweep.BC_mm * np.cos(beta) - sweep.A_x_mm,
                  sweep.C_y_mm + sweep.BC_mm * np.sin(beta) - sweep.A_y_mm)
-    t = np.clip((s - sweep.s0_mm) / sweep.rate_mm_s, 0.0, sweep.stroke_time_s)
+    with np.errstate(over='ignore'):  # a tiny rate: a time past the stroke, clipped to its end
+        t = np.clip((s - sweep.s0_mm) / sweep.rate_mm_s, 0.0, sweep.stroke_time_s)
     return np.where(np.abs(turn) < np.abs(sweep.sweep_rad), t, np.nan)
 
 

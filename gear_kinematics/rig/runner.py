@@ -29,7 +29,7 @@ import tempfile
 import time
 from typing import Any
 
-from gear_kinematics.errors import GearKinematicsError
+from gear_kinematics.errors import GearKinematicsError, RigError
 from gear_kinematics.model.actuator import StrokeLaw
 from gear_kinematics.model.config import default_config_path, load_geometry
 from gear_kinematics.model.geometry import Geometry
@@ -59,10 +59,6 @@ STOP_TIMEOUT_S = 60.0        # SIGINT to exit, the recording finished
 STALE_MARGIN_S = 0.5         # after a gap ends, how long its STALE may take to arrive
 _NS_PER_S = 1_000_000_000
 _NS_PER_MS = 1_000_000
-
-
-class RigError(GearKinematicsError):
-    """The rig could not run (the node did not start, bad options)."""
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,8 @@ when a level changes. A status that has not changed is not rebuilt per sample.
 from __future__ import annotations
 
 import math
+import statistics
+import time
 from typing import NamedTuple
 
 from gear_kinematics.model.geometry import Geometry
@@ -211,3 +213,53 @@ def overrun_status(*, window_s: float, received: int, processed: int, busy_s: fl
                       values)
     return Status(OVERRUN, OK, f'no input skipped: received {received_hz:.0f} Hz, duty cycle '
                   f'{100.0 * duty:.0f} %', values)
+
+
+class InputWindow:
+    """The input's counts over one diagnostic window (wall time), for the Input overrun status.
+
+    Parameters
+    ----------
+    input_depth : int
+        The input subscription's queue depth (keep-last), reported in the status.
+    """
+
+    #: Callback-path durations kept per window (the median is taken over them).
+    MAX_PATH_SAMPLES = 100_000
+
+    def __init__(self, input_depth: int) -> None:
+        self.input_depth = input_depth
+        self.window_p50s_us: list[float] = []   # each past window's callback-path median
+        self._restart()
+
+    def _restart(self) -> None:
+        self.start_s = time.monotonic()
+        self.received = 0
+        self.processed = 0
+        self.busy_ns = 0
+        self.paths_ns: list[int] = []
+
+    def took(self, took_ns: int) -> None:
+        """One sample solved (or rejected): its callback path, ns."""
+        self.processed += 1
+        self.busy_ns += took_ns
+        if len(self.paths_ns) < self.MAX_PATH_SAMPLES:
+            self.paths_ns.append(took_ns)
+
+    def status(self, *, reset: bool) -> Status:
+        """The Input overrun status of the window so far; ``reset`` starts a new window."""
+        paths = self.paths_ns
+        p50_us = statistics.median(paths) * 1e-3 if paths else None
+        status = overrun_status(
+            window_s=time.monotonic() - self.start_s, received=self.received,
+            processed=self.processed, busy_s=self.busy_ns * 1e-9, callback_p50_us=p50_us,
+            input_depth=self.input_depth)
+        if reset:
+            if p50_us is not None:
+                self.window_p50s_us.append(p50_us)
+            self._restart()
+        return status
+
+    def callback_path_median_us(self) -> float | None:
+        """Median over the windows so far of each one's callback-path median, us."""
+        return statistics.median(self.window_p50s_us) if self.window_p50s_us else None

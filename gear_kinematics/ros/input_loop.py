@@ -12,14 +12,23 @@ subclass, and ``spin_once``.
 from __future__ import annotations
 
 from collections.abc import Callable
+import signal
+import threading
 import time
 from typing import Any
 
+import rclpy
 from rclpy.callback_groups import CallbackGroup
 from rclpy.event_handler import EventHandler
-from rclpy.executors import Executor
+from rclpy.exceptions import ParameterException
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
+from rclpy.utilities import try_shutdown
+
+from gear_kinematics.errors import GearKinematicsError, one_line
+from gear_kinematics.ros.qos import INPUT_DEPTH
 
 #: Longest wait, s: how soon a stop request (a signal's flag) is noticed.
 SPIN_PERIOD_S = 0.1
@@ -147,3 +156,46 @@ class InputLoop:
                     self._node.take_inputs(batch, entry_ns)
             for _ in range(others):
                 self._executor.spin_once(timeout_sec=0.0)
+
+
+def run_until_signal(make_node: Callable[[], Any], logger_name: str,
+                     args: list[str] | None = None, *,
+                     finish: Callable[[Any], None] | None = None) -> int:
+    """Init rclpy, make the node, spin it until SIGINT or SIGTERM; the process exit code.
+
+    The signals only set a flag: the loop finishes the sample in hand, so no publish ever
+    meets a context that a signal has already shut down. A node whose input subscription is
+    ``node.input_subscription`` is spun by :class:`InputLoop`, any other by the executor.
+    A node that cannot start (:class:`GearKinematicsError`, a bad parameter) is one fatal
+    log line and exit code 2. ``finish(node)`` (default ``node.close()``) runs before the node
+    is destroyed: it finishes a recording still open.
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
+    try:
+        node = make_node()
+    except (GearKinematicsError, ParameterException) as exc:
+        rclpy.logging.get_logger(logger_name).fatal(f'cannot start: {one_line(exc)}')
+        try_shutdown()
+        return 2
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        if node.input_subscription is not None:
+            InputLoop(node, executor, limit=INPUT_DEPTH).spin(stop.is_set)
+        else:
+            while not stop.is_set():
+                executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if finish is None:
+            node.close()
+        else:
+            finish(node)
+        executor.shutdown()
+        node.destroy_node()
+        try_shutdown()
+    return 0

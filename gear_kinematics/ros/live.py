@@ -49,7 +49,7 @@ from foxglove.messages import (
 )
 from foxglove.websocket import Capability, ChannelView, Client, ServerListener, WebSocketServer
 
-from gear_kinematics.errors import GearKinematicsError
+from gear_kinematics.errors import LiveViewError
 from gear_kinematics.model.geometry import Geometry
 from gear_kinematics.model.topology import FIXED_JOINTS, LinkGroup, LINKS, MOBILE_JOINTS
 from gear_kinematics.wire import msgdefs
@@ -107,10 +107,6 @@ _DYAD_SCHEMA = {
         'level': {'type': 'string', 'description': 'dyad diagnostic level'},
     },
 }
-
-
-class LiveViewError(GearKinematicsError):
-    """The live view cannot start (the port is in use, the host cannot be bound)."""
 
 
 class LiveTopic(NamedTuple):

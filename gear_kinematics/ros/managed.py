@@ -20,22 +20,16 @@ can be set while the managed node is unconfigured, and are refused once it is co
 from __future__ import annotations
 
 from pathlib import Path
-import signal
 import sys
-import threading
 from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
-from rclpy.signals import SignalHandlerOptions
-from rclpy.utilities import try_shutdown
 
 from gear_kinematics.errors import GearKinematicsError, one_line
-from gear_kinematics.ros.input_loop import SPIN_PERIOD_S
+from gear_kinematics.ros.input_loop import run_until_signal
 from gear_kinematics.ros.node import GearKinematicsNode, NODE_NAME
 from gear_kinematics.ros.parameters import FIXED_WHILE_CONFIGURED
 
@@ -114,29 +108,8 @@ class ManagedGearKinematicsNode(LifecycleNodeMixin, GearKinematicsNode):
 
 def main(args: list[str] | None = None) -> int:
     """Run the managed node until SIGINT or SIGTERM; returns the process exit code."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.set())
-    try:
-        node = ManagedGearKinematicsNode()
-    except (GearKinematicsError, rclpy.exceptions.ParameterException) as exc:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {one_line(exc)}')
-        try_shutdown()
-        return 2
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.cleanup_gear()  # finishes a bag still open
-        executor.shutdown()
-        node.destroy_node()
-        try_shutdown()
-    return 0
+    return run_until_signal(ManagedGearKinematicsNode, NODE_NAME, args,
+                            finish=lambda node: node.cleanup_gear())  # a bag still open
 
 
 if __name__ == '__main__':

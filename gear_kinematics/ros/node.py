@@ -1,46 +1,26 @@
 """The live node: `ros2 run gear_kinematics node` (or `python -m gear_kinematics.ros.node`).
 
 It takes the actuator length (subscribe mode) or generates the stroke (generate mode), solves
-the linkage once per sample, and publishes the joint states, the Cartesian kinematics of
-every mobile joint, RViz markers and diagnostics, all in SI units with one stamp per update.
-
-Each message is serialized once, by :mod:`gear_kinematics.wire.encode`; the node publishes
-those bytes raw and records the same bytes. In subscribe mode :func:`main` runs
-:class:`InputLoop`: it waits on the input and the node's other entities, takes every input
-sample waiting and solves them, or only the newest when more than :data:`MAX_BATCH_SOLVED`
-waited: input that comes faster than the node can solve never builds a lag (the newest
-sample wins, and the ``Input overrun`` status says so). Timers and the parameter services
-are left to an ordinary executor.
+the linkage once per sample and publishes joint states, the Cartesian kinematics of every
+mobile joint, markers and diagnostics in SI, each message serialized once (wire/encode.py),
+published raw and recorded as the same bytes (ros/sinks.py). In subscribe mode the input
+loop (ros/input_loop.py) takes every sample waiting; past :data:`MAX_BATCH_SOLVED` only the
+newest is solved, so input faster than the node never builds a lag (Input overrun says so).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 import math
-import signal
-import statistics
 import sys
-import threading
 import time
-from typing import Any, NamedTuple, TYPE_CHECKING
+from typing import Any, NamedTuple
 
 from diagnostic_msgs.msg import DiagnosticArray
-import rclpy
-from rclpy.event_handler import (
-    PublisherEventCallbacks,
-    QoSRequestedIncompatibleQoSInfo,
-    SubscriptionEventCallbacks,
-)
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
-from rclpy.qos import qos_policy_name_from_kind
-from rclpy.qos_overriding_options import InvalidQosOverridesError
-from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
-from rclpy.utilities import try_shutdown
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -59,60 +39,36 @@ from gear_kinematics.model.kinematics import d2_mm, solve_scalar
 from gear_kinematics.model.topology import MOBILE_JOINTS
 from gear_kinematics.ros import diagnostics as health
 from gear_kinematics.ros import endpoints, parameters, qos
-from gear_kinematics.ros.console import StatusLine
-from gear_kinematics.ros.input_loop import (
-    InputLoop,
-    SPIN_PERIOD_S,
-    take_waiting,
-    TakenByTheLoop,
-)
+from gear_kinematics.ros.input_loop import run_until_signal, take_waiting, TakenByTheLoop
 from gear_kinematics.ros.markers import MechanismMarkers
-from gear_kinematics.ros.updater import DelayBounds, FrequencyBounds, TopicStatus
+from gear_kinematics.ros.sinks import ServedTopic, Sinks
+from gear_kinematics.ros.updater import TopicStatus
 from gear_kinematics.wire import msgdefs, topics
 from gear_kinematics.wire.encode import (
     diagnostic_array_cdr,
     DiagnosticStatusData,
     float64_cdr,
-    float64_value,
     JointStateTemplate,
     JointTrajectoryTemplate,
     string_cdr,
 )
-from gear_kinematics.wire.joint_state_input import read_actuator
+from gear_kinematics.wire.joint_state_input import read_input
 from gear_kinematics.wire.si import JOINT_NAMES, M_PER_MM, state_si
-
-if TYPE_CHECKING:
-    from gear_kinematics.ros.live import LiveView
 
 NODE_NAME = 'gear_kinematics'
 HARDWARE_ID = 'landing_gear_retraction_linkage'
 
 MARKER_PERIOD_S = 0.1        # markers are decimated to 10 Hz
 _MARKER_PERIOD_NS = int(MARKER_PERIOD_S * 1e9)
-DIAGNOSTIC_PERIOD_S = 1.0    # default of diagnostic_updater.period
 #: input_type -> (message type, topic): a length in m, or a stamped JointState (actuator_ab).
 INPUT_LENGTH, INPUT_JOINT_STATE = parameters.INPUT_LENGTH, parameters.INPUT_JOINT_STATE
 INPUT_TYPES = {INPUT_LENGTH: (Float64, topics.INPUT),
                INPUT_JOINT_STATE: (JointState, topics.INPUT_JOINT_STATE)}
 STALE_CHECK_PERIOD_S = 0.05
-MAX_PATH_SAMPLES = 100_000   # callback-path durations kept per diagnostic window
 #: Input samples found waiting at one wake-up that are all solved (a short stall of the
 #: node, samples that waited for it to start); more: only the newest. The larger, the longer
 #: a stall it rides out without skipping; the smaller, the smaller the lag under overload.
 MAX_BATCH_SOLVED = 16
-
-class _Window:
-    """Input counts over one diagnostic window (wall time), for the Input overrun status."""
-
-    __slots__ = ('start_s', 'received', 'processed', 'busy_ns', 'paths_ns')
-
-    def __init__(self) -> None:
-        self.start_s = time.monotonic()
-        self.received = 0
-        self.processed = 0
-        self.busy_ns = 0
-        self.paths_ns: list[int] = []
-
 
 class _Latest(NamedTuple):
     """The last solved sample, from which its statuses are built when they are published."""
@@ -156,9 +112,8 @@ class GearKinematicsNode(Node):
         self._sim_time = bool(self.get_parameter('use_sim_time').value)
         self.configured = False
         self.input_subscription: Subscription | None = None
-        self._recorder: Any = None
-        self._live: LiveView | None = None
-        self._console: StatusLine | None = None
+        self._sinks = Sinks(self.get_logger())
+        self._window = health.InputWindow(qos.INPUT_DEPTH)
         self._activation_timers: list[Any] = []
         self._publishers_made: list[Publisher] = []
         self._qos_events = endpoints.QosEvents()
@@ -195,12 +150,8 @@ class GearKinematicsNode(Node):
                              self.get_parameter('loop').value)
         self.estimator = RateEstimator(self._float('rate_window_s'),
                                        reset_after_s=self.input_timeout_s)
-        self._frequency_bounds = self._rate_bounds()
-        try:
-            self._delay_bounds = DelayBounds(self._float('input_delay.min_s'),
-                                             self._float('input_delay.max_s'))
-        except ValueError as exc:
-            raise GearKinematicsError(f'input_delay: {exc}') from None
+        self._frequency_bounds = parameters.input_rate_bounds(self)
+        self._delay_bounds = parameters.input_delay_bounds(self)
 
         self._pub_joint_states = self._publisher(JointState, topics.JOINT_STATES)
         self._pub_joints = self._publisher(MultiDOFJointTrajectory, topics.JOINTS)
@@ -228,14 +179,12 @@ class GearKinematicsNode(Node):
     def _reset_state(self) -> None:
         self._last_marker_ns: int | None = None
         self._gear_position: str | None = None
-        self._recorder_error_logged = False
         self._statuses: dict[str, health.Status] = {}
         self._published_levels: dict[str, int] = {}
         self._latest: _Latest | None = None
         self._last_input_ns: int | None = None
         self._last_s_mm = self.geometry.s0_mm
-        self._window = _Window()
-        self._window_p50s_us: list[float] = []
+        self._window = health.InputWindow(qos.INPUT_DEPTH)
         self._statuses[endpoints.QOS] = self._qos_events.status()
 
     def activate_gear(self, record_path: str) -> None:
@@ -247,7 +196,6 @@ class GearKinematicsNode(Node):
             If a QoS override of the input is invalid (one line).
         """
         self._reset_state()
-        self._open_views()
         timers = self._activation_timers
         if self.mode == 'generate':
             self._law_start_ns: int | None = None
@@ -271,9 +219,23 @@ class GearKinematicsNode(Node):
                 self._topic_status.name, health.OK, 'Node starting up', ())
             self._set_status(health.stale_input_status(self.geometry, None,
                                                        self.input_timeout_s))
-            self._set_status(self._overrun_status(reset=False))
+            self._set_status(self._window.status(reset=False))
             timers.append(self.create_timer(STALE_CHECK_PERIOD_S, self._on_stale_check))
-        self._open_recorder(record_path)
+        port = parameters.foxglove_port(self)
+        self._sinks.open_views(
+            console=parameters.console_status(self), mode=self.mode, limits=self._limits,
+            recording=bool(record_path), topics=self.served_topics(), frame_id=self.frame_id,
+            geometry=self.geometry,
+            live_at=None if port is None else (self.get_parameter('foxglove_host').value, port))
+        console = self._sinks.console
+        if console is not None:  # the statuses raised before it opened
+            for status in self._statuses.values():
+                console.set_status(status)
+        recorder_status = self._sinks.open_recorder(
+            record_path, self.served_topics(), geometry_bytes=self.geometry_bytes,
+            parameters=self.parameter_values(), now_ns=self.now_ns())
+        if recorder_status is not None:
+            self._set_status(recorder_status)
         timers.append(self.create_timer(self._float('diagnostic_updater.period'),
                                         self._on_diagnostic_tick))
 
@@ -296,36 +258,17 @@ class GearKinematicsNode(Node):
         self._publishers_made.clear()
         self.configured = False
 
-    def _rate_bounds(self) -> FrequencyBounds:
-        max_hz = self._float('input_rate.max_hz')
-        try:
-            return FrequencyBounds(self._float('input_rate.min_hz'),
-                                   max_hz if max_hz > 0.0 else math.inf,
-                                   self._float('input_rate.tolerance'),
-                                   int(self.get_parameter('input_rate.window_size').value))
-        except ValueError as exc:
-            raise GearKinematicsError(f'input_rate: {exc}') from None
-
     def _endpoint(self, make: Callable[[Any, Any, Any], Any], topic: str, profile: Any,
                   kind: str) -> Any:
         """Make a publisher or subscription with QoS overrides and incompatible-QoS events."""
         resolved = self.resolve_topic_name(topic)
 
-        def incompatible(info: QoSRequestedIncompatibleQoSInfo) -> None:
-            line = self._qos_events.incompatible(resolved, kind, info.total_count,
-                                                 qos_policy_name_from_kind(
-                                                     info.last_policy_kind))
+        def incompatible(total_count: int, policy: str) -> None:
+            line = self._qos_events.incompatible(resolved, kind, total_count, policy)
             self.get_logger().warning(f'incompatible QoS: {line}')
             self._set_status(self._qos_events.status())
 
-        events: Any = (PublisherEventCallbacks(incompatible_qos=incompatible)
-                       if kind == endpoints.PUBLISHER
-                       else SubscriptionEventCallbacks(incompatible_qos=incompatible))
-        try:
-            return make(profile, qos.overriding_options(), events)
-        except (InvalidQosOverridesError, RuntimeError) as exc:  # rclpy's, for a bad value
-            raise GearKinematicsError(f'QoS override for {kind} {resolved}: '
-                                      f'{one_line(exc)}') from None
+        return qos.make_endpoint(make, resolved, profile, kind, incompatible)
 
     def _publisher(self, msg_type: Any, topic: str) -> Publisher:
         create = self._create_publisher_for_gear
@@ -354,8 +297,8 @@ class GearKinematicsNode(Node):
                 self._joint_states = JointStateTemplate(JOINT_NAMES, self.frame_id)
                 self._joints = JointTrajectoryTemplate(MOBILE_JOINTS, self.frame_id)
                 self._markers.frame_id = self.frame_id
-                if self._live is not None:
-                    self._live.frame_id = self.frame_id
+                if self._sinks.live is not None:
+                    self._sinks.live.frame_id = self.frame_id
             elif param.name in ('hold_s', 'loop'):
                 self.law = StrokeLaw(self.geometry, self._float('hold_s'),
                                      self.get_parameter('loop').value)
@@ -377,7 +320,7 @@ class GearKinematicsNode(Node):
         data = float64_cdr(sample.s_mm * M_PER_MM)
         self._pub_input.publish(data)
         self._update(now_ns, sample)
-        self._record(self._input_topic, data, now_ns)
+        self._sinks.record(self._input_topic, data, now_ns)
 
     def _on_input_message(self, data: bytes) -> None:
         """Subscribe mode under an executor: this sample and every other one waiting."""
@@ -419,48 +362,33 @@ class GearKinematicsNode(Node):
         behind = len(batch) > MAX_BATCH_SOLVED
         if behind:  # skipped samples are recorded all the same: bad or late input is data too
             for data in batch[:-1]:
-                self._record(self._input_topic, data, now_ns)
+                self._sinks.record(self._input_topic, data, now_ns)
             batch = batch[-1:]
-        paths = window.paths_ns
         log_ns = now_ns
         for i, data in enumerate(batch):
-            window.processed += 1
             solve_ns = now_ns if i == 0 else self.now_ns()
             # Each solved input is recorded at a time of its own, just before its outputs,
             # so that a reader pairs every output with its input by log time.
             log_ns = max(solve_ns, log_ns + 1) if i else solve_ns
-            self._record(self._input_topic, data, log_ns)
+            self._sinks.record(self._input_topic, data, log_ns)
             self._take_one(data, solve_ns, log_ns)
             done_ns = time.perf_counter_ns()
-            took_ns = done_ns - entry_ns
+            window.took(done_ns - entry_ns)
             entry_ns = done_ns
-            window.busy_ns += took_ns
-            if len(paths) < MAX_PATH_SAMPLES:
-                paths.append(took_ns)
         if behind and self._published_levels.get(health.OVERRUN) != health.WARN:
-            self._set_status(self._overrun_status(reset=False))  # now, not at the next tick
+            self._set_status(window.status(reset=False))  # now, not at the next tick
 
     def _take_one(self, data: bytes, now_ns: int, log_ns: int) -> None:
-        stamp_ns = now_ns
-        s_dot_m_s: float | None = None
-        if self.input_type == INPUT_JOINT_STATE:
-            try:
-                stamped = read_actuator(data)
-            except InputMessageError as exc:
-                self._reject(str(exc))
-                return
-            s_m, s_dot_m_s = stamped.s_m, stamped.s_dot_m_s
-            topic_status = self._topic_status
-            if topic_status is not None and topic_status.stamps is not None:
-                topic_status.stamps.tick(stamped.stamp_ns, now_ns)
-            if stamped.stamp_ns:  # an unset stamp (0): the outputs get the receipt time
-                stamp_ns = stamped.stamp_ns
-        else:
-            try:
-                s_m = float64_value(data)
-            except ValueError as exc:
-                self._reject(f'input rejected: {exc}')
-                return
+        try:
+            got = read_input(data, joint_state=self.input_type == INPUT_JOINT_STATE)
+        except InputMessageError as exc:
+            self._reject(str(exc))
+            return
+        s_m, s_dot_m_s = got.s_m, got.s_dot_m_s
+        topic_status = self._topic_status
+        if topic_status is not None and topic_status.stamps is not None:
+            topic_status.stamps.tick(got.stamp_ns, now_ns)
+        stamp_ns = got.stamp_ns or now_ns  # no stamp (0): the outputs get the receipt time
         if not math.isfinite(s_m) or s_m <= 0.0:
             self._reject(f'actuator length {s_m!r} m is not a positive finite number')
             return
@@ -524,11 +452,12 @@ class GearKinematicsNode(Node):
         joints = self._joints.encode(stamp, state.position_xy_m, state.velocity_xy_m_s,
                                      state.acceleration_xy_m_s2)
         self._pub_joints.publish(joints)
-        recorder = self._recorder
+        sinks = self._sinks
+        recorder = sinks.recorder
         if recorder is not None:
             recorder.write(self._joint_states_topic, joint_states, log_ns)
             recorder.write(self._joints_topic, joints, log_ns)
-        live = self._live
+        live = sinks.live
         if live is not None:
             live.publish(self._joint_states_topic, joint_states, log_ns)
             live.publish(self._joints_topic, joints, log_ns)
@@ -538,7 +467,7 @@ class GearKinematicsNode(Node):
             self._last_marker_ns = now_ns
             markers = self._markers.encode(stamp, state)
             self._pub_markers.publish(markers)
-            self._record(self._pub_markers.topic_name, markers, now_ns)
+            self._sinks.record(self._pub_markers.topic_name, markers, now_ns)
         s_mm = sample.s_mm
         self._last_s_mm = s_mm
         # Levels only, per sample; the statuses' text is built when they are published.
@@ -559,8 +488,8 @@ class GearKinematicsNode(Node):
         if live is not None:
             live.update(state, health.dyad_level(lim, solution.d2_mm, solution.mu_H_deg),
                         now_ns, stamp)
-        if self._console is not None:
-            self._console.sample(s_mm, solution.d2_mm, solution.mu_H_deg, self._gear_position)
+        if sinks.console is not None:
+            sinks.console.sample(s_mm, solution.d2_mm, solution.mu_H_deg, self._gear_position)
         return True
 
     def _publish_gear_position(self, position: str) -> None:
@@ -568,7 +497,7 @@ class GearKinematicsNode(Node):
         self._gear_position = position
         data = string_cdr(position)
         self._pub_gear_position.publish(data)
-        self._record(self._pub_gear_position.topic_name, data, self.now_ns())
+        self._sinks.record(self._pub_gear_position.topic_name, data, self.now_ns())
 
     # Diagnostics ------------------------------------------------------------------------
 
@@ -587,28 +516,15 @@ class GearKinematicsNode(Node):
 
     def _set_status(self, status: health.Status) -> None:
         self._statuses[status.name] = status
-        if self._console is not None:
-            self._console.set_status(status)
+        console = self._sinks.console
+        if console is not None:
+            console.set_status(status)
         if status.name == health.INPUT:
             position = dict(status.values)[health.GEAR_POSITION_KEY]
             if position != self._gear_position:
                 self._publish_gear_position(position)
         if self._published_levels.get(status.name) != status.level:
             self._publish_diagnostics()
-
-    def _overrun_status(self, *, reset: bool) -> health.Status:
-        window = self._window
-        paths = window.paths_ns
-        p50_us = statistics.median(paths) * 1e-3 if paths else None
-        status = health.overrun_status(
-            window_s=time.monotonic() - window.start_s, received=window.received,
-            processed=window.processed, busy_s=window.busy_ns * 1e-9,
-            callback_p50_us=p50_us, input_depth=qos.INPUT_DEPTH)
-        if reset:
-            if p50_us is not None:
-                self._window_p50s_us.append(p50_us)
-            self._window = _Window()
-        return status
 
     def _publish_diagnostics(self) -> None:
         self._build_sample_statuses()
@@ -622,181 +538,62 @@ class GearKinematicsNode(Node):
         if array:
             data = diagnostic_array_cdr(now_ns, array)
             self._pub_diagnostics.publish(data)
-            self._record(self._pub_diagnostics.topic_name, data, now_ns)
+            self._sinks.record(self._pub_diagnostics.topic_name, data, now_ns)
 
     def _on_diagnostic_tick(self) -> None:
-        self._check_recorder(publish=False)
+        recorder_status = self._sinks.recorder_status()
+        if recorder_status is not None:
+            self._statuses[health.RECORDER] = recorder_status
         if self.input_subscription is not None:
-            self._statuses[health.OVERRUN] = self._overrun_status(reset=True)
+            self._statuses[health.OVERRUN] = self._window.status(reset=True)
         if self._topic_status is not None:  # once per period: each run shifts its window
             self._statuses[self._topic_status.name] = self._topic_status.run(self.now_ns())
         self._publish_diagnostics()
 
     def callback_path_median_us(self) -> float | None:
         """Median over the diagnostic windows so far of each one's callback-path median, us."""
-        return statistics.median(self._window_p50s_us) if self._window_p50s_us else None
+        return self._window.callback_path_median_us()
 
-    # Recording --------------------------------------------------------------------------
+    # Recording, live view, status line ---------------------------------------------------
 
-    def _open_recorder(self, record_path: str) -> None:
-        """Record every output and the input to a rosbag2 directory (MCAP), if asked to."""
-        if not record_path:
-            return
-        from gear_kinematics.bag.writer import Recorder, TopicSpec
-        outputs: list[tuple[Publisher, str, str]] = [
-            (self._pub_joint_states, msgdefs.JOINT_STATE, topics.JOINT_STATES),
-            (self._pub_joints, msgdefs.MULTI_DOF_JOINT_TRAJECTORY, topics.JOINTS),
-            (self._pub_markers, msgdefs.MARKER_ARRAY, topics.MARKERS),
-            (self._pub_diagnostics, msgdefs.DIAGNOSTIC_ARRAY, topics.DIAGNOSTICS),
-            (self._pub_gear_position, msgdefs.STRING, topics.GEAR_POSITION)]
-        from gear_kinematics.bag import provenance
+    def served_topics(self) -> list[ServedTopic]:
+        """Every topic the node records and serves, with its type and the QoS in force."""
+        outputs = [ServedTopic(pub.topic_name, type_name, pub.qos_profile,
+                               latched=pub is self._pub_gear_position)
+                   for pub, type_name in (
+                       (self._pub_joint_states, msgdefs.JOINT_STATE),
+                       (self._pub_joints, msgdefs.MULTI_DOF_JOINT_TRAJECTORY),
+                       (self._pub_markers, msgdefs.MARKER_ARRAY),
+                       (self._pub_diagnostics, msgdefs.DIAGNOSTIC_ARRAY),
+                       (self._pub_gear_position, msgdefs.STRING))]
         # The profiles in force: rclpy wrote the QoS overrides into them.
-        specs = [TopicSpec(pub.topic_name, type_name, pub.qos_profile)
-                 for pub, type_name, topic in outputs]
         if self.mode == 'generate':
-            specs.append(TopicSpec(self._input_topic, msgdefs.FLOAT64,
-                                   self._pub_input.qos_profile))
+            outputs.append(ServedTopic(self._input_topic, msgdefs.FLOAT64,
+                                       self._pub_input.qos_profile))
         else:
             input_type = (msgdefs.JOINT_STATE if self.input_type == INPUT_JOINT_STATE
                           else msgdefs.FLOAT64)
-            specs.append(TopicSpec(self._input_topic, input_type, self._input_qos))
-        self._recorder = Recorder(
-            record_path, topics=specs,
-            custom_data=provenance.custom_data(self.geometry_bytes, self.parameter_values()),
-            attachments=[provenance.geometry_attachment(self.geometry_bytes, self.now_ns())])
-        self._check_recorder(publish=True)
-        if self._recorder.error is None:
-            self.get_logger().info(f'recording to {self._recorder.file_path}')
+            outputs.append(ServedTopic(self._input_topic, input_type, self._input_qos))
+        return outputs
 
     def parameter_values(self) -> dict[str, Any]:
         """Every parameter's value, by name (recorded as the bag's custom_data)."""
         return {name: self.get_parameter(name).value
                 for name in sorted(self._parameters)}  # rclpy's declared parameters
 
-    def _record(self, topic: str, data: bytes, now_ns: int) -> None:
-        """Record a published message and serve it to the live view, if either is on."""
-        if self._recorder is not None:
-            self._recorder.write(topic, data, now_ns)
-        if self._live is not None:
-            self._live.publish(topic, data, now_ns)
-
-    def _check_recorder(self, *, publish: bool) -> None:
-        """Raise the recorder's status; log its first error once. Publishing goes on."""
-        recorder = self._recorder
-        if recorder is None:
-            return
-        stats = recorder.stats
-        values = (('path', str(recorder.directory)),
-                  ('messages_written', str(sum(stats.written.values()))),
-                  ('messages_dropped', str(stats.dropped)))
-        error = recorder.error
-        if error is None:
-            status = health.Status(health.RECORDER, health.OK,
-                                   f'recording to {recorder.directory}', values)
-        else:
-            if not self._recorder_error_logged:
-                self._recorder_error_logged = True
-                self.get_logger().error(f'recording failed, publishing goes on: {error}')
-            status = health.Status(health.RECORDER, health.ERROR, error, values)
-        if publish:
-            self._set_status(status)
-        else:
-            self._statuses[health.RECORDER] = status
-
-    # Live view and status line ------------------------------------------------------------
-
-    def _open_views(self) -> None:
-        """Open the status line and the live view, as their parameters say.
-
-        The terminal status line (ros/console.py) if console_status; the live view
-        (ros/live.py: every topic to Foxglove clients) if foxglove_port is set. A server
-        that cannot start (its port in use, say) is one error line, and the node goes on
-        without it: publishing and recording are its job, the live view a window.
-        """
-        if parameters.console_status(self):
-            recording = bool(self.get_parameter('record_path').value)
-            self._console = StatusLine(
-                mode=self.mode, limits=self._limits, stream=sys.stdout,
-                recorded=self._messages_recorded if recording else None)
-        port = parameters.foxglove_port(self)
-        if port is None:
-            return
-        from gear_kinematics.ros.live import LiveTopic, LiveView, LiveViewError, sdk_log_to
-        served = [LiveTopic.of_type(pub.topic_name, type_name,
-                                    latched=pub is self._pub_gear_position)
-                  for pub, type_name in ((self._pub_joint_states, msgdefs.JOINT_STATE),
-                                         (self._pub_joints, msgdefs.MULTI_DOF_JOINT_TRAJECTORY),
-                                         (self._pub_markers, msgdefs.MARKER_ARRAY),
-                                         (self._pub_diagnostics, msgdefs.DIAGNOSTIC_ARRAY),
-                                         (self._pub_gear_position, msgdefs.STRING))]
-        input_type = (msgdefs.JOINT_STATE if self.mode == 'subscribe'
-                      and self.input_type == INPUT_JOINT_STATE else msgdefs.FLOAT64)
-        served.append(LiveTopic.of_type(self._input_topic, input_type))
-        try:
-            self._live = LiveView(host=self.get_parameter('foxglove_host').value, port=port,
-                                  topics=served, frame_id=self.frame_id,
-                                  geometry=self.geometry, log=sdk_log_to(self.get_logger()))
-        except LiveViewError as exc:
-            self.get_logger().error(f'live view off: {exc}')
-            return
-        self.get_logger().info(f'live view at {self._live.url} (Foxglove app: Open connection, '
-                               'Foxglove WebSocket)')
-
-    def _messages_recorded(self) -> int:
-        """Messages recorded so far (read by the status line's thread)."""
-        recorder = self._recorder
-        return 0 if recorder is None else sum(recorder.stats.written.values())
-
     def close(self) -> None:
         """Finish the recording, if any (summary, indexes, metadata.yaml); stop the views."""
-        console, self._console = self._console, None
-        if console is not None:
-            console.close()
-        live, self._live = self._live, None
-        if live is not None:
-            live.close()
-        if self._recorder is not None:
-            self._recorder.close()
-            self._recorder = None
+        median = self.callback_path_median_us()
+        if median is not None:
+            self.get_logger().info(f'callback path median {median:.1f} us (median of the '
+                                   'diagnostic windows)')
+        self._sinks.close()
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the node until SIGINT or SIGTERM; returns the process exit code.
-
-    The signals only set a flag: the loop finishes the sample in hand, so no publish ever
-    meets a context that a signal has already shut down.
-    """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.set())
-    logger = rclpy.logging.get_logger(NODE_NAME)
-    try:
-        node = GearKinematicsNode(take_input_in_loop=True)
-    except (GearKinematicsError, ParameterException) as exc:
-        logger.fatal(f'cannot start: {exc}')
-        try_shutdown()
-        return 2
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        if node.input_subscription is not None:
-            InputLoop(node, executor, limit=qos.INPUT_DEPTH).spin(stop.is_set)
-        else:
-            while not stop.is_set():
-                executor.spin_once(timeout_sec=SPIN_PERIOD_S)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        median = node.callback_path_median_us()
-        if median is not None:
-            node.get_logger().info(f'callback path median {median:.1f} us (median of the '
-                                   f'{DIAGNOSTIC_PERIOD_S:g} s windows)')
-        node.close()
-        executor.shutdown()
-        node.destroy_node()
-        try_shutdown()
-    return 0
+    """Run the node until SIGINT or SIGTERM; returns the process exit code (2: cannot start)."""
+    return run_until_signal(lambda: GearKinematicsNode(take_input_in_loop=True), NODE_NAME,
+                            args)
 
 
 if __name__ == '__main__':

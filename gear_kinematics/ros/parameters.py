@@ -9,6 +9,7 @@ double. rclpy's private parameter overrides are never touched.
 
 from __future__ import annotations
 
+import math
 import sys
 
 from rcl_interfaces.msg import (
@@ -21,6 +22,8 @@ from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from gear_kinematics.errors import GearKinematicsError
+from gear_kinematics.ros.updater import DelayBounds, FrequencyBounds
 from gear_kinematics.wire import topics
 
 #: The float parameters and their ranges; an integer given for one is taken as that float.
@@ -165,6 +168,39 @@ def console_status(node: Node) -> bool:
         return wanted(value, sys.stdout)
     except ValueError as exc:
         raise InvalidParameterValueException('console_status', value, str(exc)) from None
+
+
+def input_rate_bounds(node: Node) -> FrequencyBounds:
+    """The input's acceptable frequency band, from the ``input_rate.*`` parameters.
+
+    Raises
+    ------
+    GearKinematicsError
+        If the bounds are inconsistent (one line naming them).
+    """
+    max_hz = float(node.get_parameter('input_rate.max_hz').value)
+    try:
+        return FrequencyBounds(float(node.get_parameter('input_rate.min_hz').value),
+                               max_hz if max_hz > 0.0 else math.inf,
+                               float(node.get_parameter('input_rate.tolerance').value),
+                               int(node.get_parameter('input_rate.window_size').value))
+    except ValueError as exc:
+        raise GearKinematicsError(f'input_rate: {exc}') from None
+
+
+def input_delay_bounds(node: Node) -> DelayBounds:
+    """The stamped input's acceptable data age, from the ``input_delay.*`` parameters.
+
+    Raises
+    ------
+    GearKinematicsError
+        If the bounds are inconsistent (one line naming them).
+    """
+    try:
+        return DelayBounds(float(node.get_parameter('input_delay.min_s').value),
+                           float(node.get_parameter('input_delay.max_s').value))
+    except ValueError as exc:
+        raise GearKinematicsError(f'input_delay: {exc}') from None
 
 
 def coerce(params: list[Parameter]) -> list[Parameter]:

@@ -16,18 +16,27 @@ sample on a fast machine, ten times that on a slow one) before the newest is sol
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.event_handler import (
+    PublisherEventCallbacks,
+    QoSRequestedIncompatibleQoSInfo,
+    SubscriptionEventCallbacks,
+)
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
+    qos_policy_name_from_kind,
     QoSPolicyKind,
     QoSProfile,
     ReliabilityPolicy,
 )
-from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.qos_overriding_options import InvalidQosOverridesError, QoSOverridingOptions
 
+from gear_kinematics.errors import GearKinematicsError, one_line
+from gear_kinematics.ros import endpoints
 from gear_kinematics.wire import topics
 
 #: Depth of the reliable per-sample outputs: one second of a 1 kHz burst.
@@ -100,3 +109,27 @@ def _check_overrides(profile: QoSProfile) -> SetParametersResult:
 def overriding_options() -> QoSOverridingOptions:
     """The options that declare an endpoint's ``qos_overrides.*`` parameters (read-only)."""
     return QoSOverridingOptions(OVERRIDABLE, callback=_check_overrides)
+
+
+def make_endpoint(make: Callable[[Any, Any, Any], Any], topic: str, profile: Any, kind: str,
+                  on_incompatible: Callable[[int, str], None]) -> Any:
+    """Make a publisher or subscription with the QoS overrides and incompatible-QoS events.
+
+    ``make(profile, overriding_options, event_callbacks)`` creates the endpoint;
+    ``on_incompatible(total_count, policy_name)`` is called on an incompatible-QoS event.
+
+    Raises
+    ------
+    GearKinematicsError
+        If a QoS override parameter has a bad value (one line naming the endpoint).
+    """
+    def incompatible(info: QoSRequestedIncompatibleQoSInfo) -> None:
+        on_incompatible(info.total_count, qos_policy_name_from_kind(info.last_policy_kind))
+
+    events: Any = (PublisherEventCallbacks(incompatible_qos=incompatible)
+                   if kind == endpoints.PUBLISHER
+                   else SubscriptionEventCallbacks(incompatible_qos=incompatible))
+    try:
+        return make(profile, overriding_options(), events)
+    except (InvalidQosOverridesError, RuntimeError) as exc:  # rclpy's, for a bad value
+        raise GearKinematicsError(f'QoS override for {kind} {topic}: {one_line(exc)}') from None

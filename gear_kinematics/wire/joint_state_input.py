@@ -21,6 +21,7 @@ from typing import NamedTuple
 
 from gear_kinematics.errors import InputMessageError
 from gear_kinematics.model.topology import JOINT_NAMES
+from gear_kinematics.wire.encode import float64_value
 
 #: The joint that carries the actuator length (the prismatic pair AB of joint_states).
 ACTUATOR_JOINT = JOINT_NAMES[0]
@@ -124,3 +125,21 @@ def read_actuator(data: bytes, joint: bytes = ACTUATOR_JOINT.encode()) -> Stampe
     except struct.error:
         raise InputMessageError(f'JointState input is cut short ({len(data)} bytes)') from None
     return StampedLength(sec * 1_000_000_000 + nanosec, s_m, s_dot_m_s)
+
+
+def read_input(data: bytes, *, joint_state: bool) -> StampedLength:
+    """One input sample: ``actuator_ab`` of a JointState, or a std_msgs/Float64 length.
+
+    A Float64 has no stamp (``stamp_ns`` 0) and no rate (``s_dot_m_s`` None).
+
+    Raises
+    ------
+    InputMessageError
+        If the payload cannot be read as that message (one line naming what is wrong).
+    """
+    if joint_state:
+        return read_actuator(data)
+    try:
+        return StampedLength(0, float64_value(data), None)
+    except ValueError as exc:
+        raise InputMessageError(f'input rejected: {exc}') from None

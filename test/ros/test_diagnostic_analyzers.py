@@ -28,7 +28,7 @@ def status_names(node: str, namespace: str) -> list[str]:
     topics = [f'{namespace}/actuator/length', f'{namespace}/actuator/joint_states']
     return [f'{node}: {name}' for name in (
         diagnostics.DYAD, diagnostics.INPUT, diagnostics.TRANSMISSION_B, diagnostics.RECORDER,
-        endpoints.QOS, *map(updater.topic_status_name, topics))]
+        diagnostics.OVERRUN, endpoints.QOS, *map(updater.topic_status_name, topics))]
 
 
 def test_the_file_is_an_aggregator_parameter_file():
@@ -58,6 +58,7 @@ def test_every_status_lands_in_exactly_one_group():
     expected = {'gear_kinematics: Guiding dyad': 'Mechanism',
                 'gear_kinematics: Transmission angle at B': 'Mechanism',
                 'gear_kinematics: Actuator input': 'Actuator input',
+                'gear_kinematics: Input overrun': 'Actuator input',
                 'gear_kinematics: actuator/length topic status': 'Actuator input',
                 'gk_left: left_gear/actuator/joint_states topic status': 'Actuator input',
                 'gear_kinematics: QoS compatibility': 'Communication',

@@ -31,6 +31,7 @@ from rosbags.typesys import get_typestore, Stores
 from sensor_msgs.msg import JointState
 
 import gear_kinematics as gk
+from gear_kinematics.errors import LiveViewError
 from gear_kinematics.model.topology import ALL_JOINTS, FIXED_JOINTS, LINKS, MOBILE_JOINTS
 from gear_kinematics.ros.live import (
     DYAD_LEVEL_COLORS,
@@ -38,7 +39,6 @@ from gear_kinematics.ros.live import (
     GROUP_COLORS,
     LiveTopic,
     LiveView,
-    LiveViewError,
     SCENE_TOPIC,
     SDK_LOG_PERIOD_S,
     SDK_LOGGER,
