@@ -492,7 +492,11 @@ def test_node_serves_what_dds_receives(tmp_path):
             assert _wait_for(lambda: client.process.poll() is not None,
                              step=lambda: p.spin_for(0.05)), client.stderr()
             assert client.wait() == 0, client.stderr()
-        p.spin_for(0.5)
+        # The probe's DDS copy of the client's last joint_states, waited for by content.
+        client_stamps = [_stamp_ns(r['message']['header']['stamp'])
+                         for r in client.messages('/joint_states')]
+        assert p.spin_until(lambda: client_stamps[-1] in {_stamp_key(m.header.stamp)
+                                                          for _, m in js}, DEADLINE_S)
         assert node.alive(), node.output()
     (advertise,) = [r for r in client.records() if r['op'] == 'advertise']
     advertised = {c['topic'] for c in advertise['channels']}
