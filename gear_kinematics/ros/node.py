@@ -68,7 +68,7 @@ STALE_CHECK_PERIOD_S = 0.05
 #: Input samples found waiting at one wake-up that are all solved (a short stall of the
 #: node, samples that waited for it to start); more: only the newest. The larger, the longer
 #: a stall it rides out without skipping; the smaller, the smaller the lag under overload.
-MAX_BATCH_SOLVED = 16
+MAX_BATCH_SOLVED = 32
 
 class _Latest(NamedTuple):
     """The last solved sample, from which its statuses are built when they are published."""
@@ -344,7 +344,7 @@ class GearKinematicsNode(Node):
         or samples that waited for the node to start). A longer one means the node fell
         behind (input faster than it can solve): only its newest sample is solved. The
         newest sample wins, the others are recorded but not solved, and the Input overrun
-        status turns WARN. So no lag builds up: it stays below about MAX_BATCH_SOLVED solves.
+        status turns WARN. So no lag builds up: it stays within about one batch of solves.
 
         Parameters
         ----------
