@@ -336,7 +336,9 @@ def test_sim_time_generate_follows_clock(tmp_path):
     this run (a law on the wall clock would give 1). Then /clock pauses: the law stops with it.
     """
     from rosgraph_msgs.msg import Clock
-    params = {'use_sim_time': True, 'hold_s': 0.0, 'rate_hz': 100.0}
+    # A hold at s0 first, so the probe has samples at s0 even if it matched the node's
+    # publisher only after the law started (volatile: it would miss the first ones).
+    params = {'use_sim_time': True, 'hold_s': 0.3, 'rate_hz': 100.0}
     with probe() as p, node_process(tmp_path, params) as node:
         clock_pub = p.node.create_publisher(Clock, '/clock', 10)
         js = p.subscribe(JointState, 'joint_states')
@@ -369,6 +371,7 @@ def test_sim_time_generate_follows_clock(tmp_path):
     end = GEOMETRY.s_end_mm
     reached = next(i for i, s in enumerate(s_mm) if abs(s - end) < 1e-6)
     moving = next(i for i, s in enumerate(s_mm) if s > GEOMETRY.s0_mm + 1e-6)
+    assert moving >= 1, s_mm[:3]                         # a sample of the hold came first
     stroke_wall_s = arrivals[reached] - arrivals[moving - 1]
     stroke_sim_s = (stamps[reached] - stamps[moving - 1]) * 1e-9
     # Table 2: 8 s, to within the coarsest /clock step the node saw.
@@ -378,9 +381,12 @@ def test_sim_time_generate_follows_clock(tmp_path):
     assert stroke_sim_s / stroke_wall_s > clock_ratio / 3.0, (stroke_wall_s, clock_ratio)
     assert all(first_stamp_ns <= t <= sim_ns for t in stamps)  # sim stamps, not wall clock
     assert paused_extra <= 1                             # nothing moves while /clock pauses
-    # The law in sim time: s = s0 + rate (t - t_start) wherever it is moving.
+    # The law in sim time: s = s0 + rate (t - t_move) once it moves, t_move (the end of the
+    # hold) read off the first moving sample; every other sample must follow it.
+    t_move_ns = stamps[moving] - (s_mm[moving] - GEOMETRY.s0_mm) / GEOMETRY.rate_mm_s * 1e9
+    assert stamps[moving - 1] <= t_move_ns <= stamps[moving]
     for t, s in zip(stamps, s_mm, strict=True):
-        expected = min(GEOMETRY.s0_mm + GEOMETRY.rate_mm_s * (t - first_stamp_ns) * 1e-9, end)
+        expected = min(GEOMETRY.s0_mm + GEOMETRY.rate_mm_s * max(t - t_move_ns, 0.0) * 1e-9, end)
         assert s == pytest.approx(expected, abs=1e-6)
 
 
