@@ -141,3 +141,19 @@ def statuses(diagnostic_array: Any) -> dict[str, tuple[int, str, dict[str, str]]
         level = status.level[0] if isinstance(status.level, bytes) else int(status.level)
         out[status.name] = (level, status.message, {kv.key: kv.value for kv in status.values})
     return out
+
+
+def answered(p: Probe, call: Callable[[], Any], attempts: int = 6,
+             timeout_s: float = 60.0) -> Any:
+    """The result of an idempotent service call, asked again until it is answered.
+
+    ``wait_for_service`` sees the server's request reader; its response writer may not have
+    matched the client's reader yet, and a response sent before that is lost (seen on a
+    loaded machine: a first call never answered). Asking again is safe only for calls that
+    may run twice (get_state, get/list_parameters, a set to the same value).
+    """
+    for _ in range(attempts):
+        future = call()
+        if p.spin_until(future.done, timeout_s / attempts):
+            return future.result()
+    raise AssertionError(f'no answer in {attempts} attempts')

@@ -21,7 +21,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
-from ros_harness import node_process, probe, REPO, statuses
+from ros_harness import answered, node_process, probe, REPO, statuses
 from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -77,13 +77,10 @@ def node_parameters(p: Any, node: str) -> dict[str, Any]:
     lister = p.node.create_client(ListParameters, f'{node}/list_parameters')
     getter = p.node.create_client(GetParameters, f'{node}/get_parameters')
     assert lister.wait_for_service(timeout_sec=60.0) and getter.wait_for_service(60.0)
-    future = lister.call_async(ListParameters.Request())
-    assert p.spin_until(future.done, 30.0)
-    names = list(future.result().result.names)
-    future = getter.call_async(GetParameters.Request(names=names))
-    assert p.spin_until(future.done, 30.0)
+    names = list(answered(p, lambda: lister.call_async(ListParameters.Request())).result.names)
+    values = answered(p, lambda: getter.call_async(GetParameters.Request(names=names))).values
     return {name: parameter_value_to_python(value)
-            for name, value in zip(names, future.result().values, strict=True)}
+            for name, value in zip(names, values, strict=True)}
 
 
 def flatten(tree: dict[str, Any], prefix: str = '') -> dict[str, Any]:

@@ -16,7 +16,7 @@ from lifecycle_msgs.srv import ChangeState, GetState
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-from ros_harness import node_process, probe
+from ros_harness import answered, node_process, probe
 from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import JointState
 
@@ -39,14 +39,15 @@ class LifecycleClient:
             lambda m: self.events.append((m.start_state.label, m.goal_state.label)), 10)
         assert self.change.wait_for_service(timeout_sec=60.0), 'no change_state service'
         assert self.get.wait_for_service(timeout_sec=60.0), 'no get_state service'
+        # get_state may be asked again until answered (ros_harness.answered): it proves the
+        # way back before any transition, which must not be sent twice, is requested.
+        self.state(attempts=12)
 
-    def _call(self, client: Any, request: Any) -> Any:
-        future = client.call_async(request)
-        assert self.p.spin_until(future.done, 60.0), 'no answer'
-        return future.result()
+    def _call(self, client: Any, request: Any, attempts: int = 1) -> Any:
+        return answered(self.p, lambda: client.call_async(request), attempts)
 
-    def state(self) -> str:
-        return self._call(self.get, GetState.Request()).current_state.label
+    def state(self, attempts: int = 1) -> str:
+        return self._call(self.get, GetState.Request(), attempts).current_state.label
 
     def transition(self, transition_id: int) -> bool:
         return self._call(self.change, ChangeState.Request(

@@ -18,7 +18,15 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
-from ros_harness import node_process, probe, RELIABLE_INPUT, START_S, statuses, WAIT_S
+from ros_harness import (
+    answered,
+    node_process,
+    probe,
+    RELIABLE_INPUT,
+    START_S,
+    statuses,
+    WAIT_S,
+)
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -411,6 +419,7 @@ def test_parameter_updates_validated(tmp_path):
         js = p.subscribe(JointState, 'joint_states')
         client = AsyncParameterClient(p.node, 'gear_kinematics')
         assert client.wait_for_services(timeout_sec=START_S), node.output()
+        answered(p, lambda: client.get_parameters(['hold_s']))  # the way back, first
 
         def set_one(name, value):
             future = client.set_parameters([Parameter(name, value=value)])

@@ -10,7 +10,7 @@ from __future__ import annotations
 from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from ros_harness import node_process, probe
+from ros_harness import answered, node_process, probe
 
 
 def test_integer_for_a_float_parameter_through_the_service(tmp_path):
@@ -18,6 +18,7 @@ def test_integer_for_a_float_parameter_through_the_service(tmp_path):
     with probe() as p, node_process(tmp_path, {'rate_hz': 200, 'hold_s': 1}) as node:
         client = AsyncParameterClient(p.node, 'gear_kinematics')
         assert client.wait_for_services(timeout_sec=30.0), node.output()
+        answered(p, lambda: client.get_parameters(['hold_s']))  # the way back, first
 
         def call(future):
             assert p.spin_until(future.done, 30.0)
