@@ -364,12 +364,12 @@ class GearKinematicsNode(Node):
             for data in batch[:-1]:
                 self._sinks.record(self._input_topic, data, now_ns)
             batch = batch[-1:]
-        log_ns = now_ns
+        log_ns = now_ns if behind else now_ns - 1   # after any skipped ones
         for i, data in enumerate(batch):
             solve_ns = now_ns if i == 0 else self.now_ns()
             # Each solved input is recorded at a time of its own, just before its outputs,
             # so that a reader pairs every output with its input by log time.
-            log_ns = max(solve_ns, log_ns + 1) if i else solve_ns
+            log_ns = max(solve_ns, log_ns + 1)
             self._sinks.record(self._input_topic, data, log_ns)
             self._take_one(data, solve_ns, log_ns)
             done_ns = time.perf_counter_ns()
