@@ -37,7 +37,7 @@ lint: setup
 	$(VENV)/bin/mypy
 
 test: setup lint
-	$(PY) -m pytest -q test
+	$(PY) -m pytest -q -n 2 test
 
 bench: setup
 	$(PY) bench/bench_solve.py

@@ -1,6 +1,7 @@
 """`gear-kinematics rig`: the node end to end with a mock actuator and a monitor (issue 5).
 
-Each run starts the real node process over Fast DDS on a private domain. To keep the suite
+Each run starts the real node process over Fast DDS, on the test session's own private
+domain (`--keep-domain`: the rig's random one could be another xdist worker's). To keep the suite
 short the stroke runs at 4x the Table 2 rate (2 s instead of 8 s, same stroke length).
 
 No test here depends on the machine's speed (issue 8): the passing runs give the latency
@@ -50,7 +51,8 @@ def _rig(tmp_path: Path, *args: str) -> tuple[int, dict, str]:
     config.write_text(FAST)
     result = subprocess.run(
         [sys.executable, '-m', 'gear_kinematics.cli', 'rig', '--config', str(config),
-         '--hold-s', '0.6', '--record', str(tmp_path / 'bag'), '--json', *args],
+         '--hold-s', '0.6', '--record', str(tmp_path / 'bag'), '--json', '--keep-domain',
+         *args],
         capture_output=True, text=True, timeout=300)
     report = json.loads(result.stdout) if result.stdout.strip() else {}
     return result.returncode, report, result.stderr

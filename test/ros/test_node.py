@@ -269,12 +269,13 @@ def test_generate_mode_dyad_warn_at_wheel_down_then_ok(tmp_path):
         def warned() -> bool:
             return any(_level(a, DYAD) == WARN for _, a in diags)
 
-        # The 1.5 s hold at s0, with /clock held inside it while waiting for the WARN: sent
-        # on the first sample, and again in the 1 Hz array (sim 2 s, 1 s into the hold).
-        sim_ns = _drive_clock(p, clock_pub, sim_ns, 0.5, real_step_s=0.005)
-        if not p.spin_until(warned, WAIT_S / 2):
-            sim_ns = _drive_clock(p, clock_pub, sim_ns, 0.7, real_step_s=0.005)
-            assert p.spin_until(warned, WAIT_S), [statuses(a).get(DYAD) for _, a in diags]
+        # The 1.5 s hold at s0, then the stroke's first 0.168 s: WARN all along. It is sent
+        # on the first sample and again in each 1 Hz array; /clock advances 50 ms at a time
+        # until one arrives, and at most to 1.2 s into it, where it waits for the 1 Hz one.
+        while not warned() and sim_ns < 2_200_000_000:
+            sim_ns = _drive_clock(p, clock_pub, sim_ns, 0.05, real_step_s=0.005)
+            p.spin_until(warned, 0.05)
+        assert p.spin_until(warned, WAIT_S), [statuses(a).get(DYAD) for _, a in diags]
         # Not every array carries every status: look for the one with that name.
         warned_at = next(i for i, (_, a) in enumerate(diags) if _level(a, DYAD) == WARN)
         drive_until(lambda: any(_level(a, DYAD) == OK for _, a in diags[warned_at:]), 10.0)

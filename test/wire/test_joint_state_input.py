@@ -80,6 +80,8 @@ def test_agrees_with_both_serializers_on_every_layout(others, where, frame, with
         assert sample.s_dot_m_s == (velocity[index] if with_velocity else None)
 
 
+# Named by the words, not the payload: rclpy's bytes end in uninitialised padding, so ids
+# built from them differ between processes (and pytest-xdist's workers must agree on them).
 @pytest.mark.parametrize('payload, words', [
     (rclpy_payload(['joint_a'], [0.1], []), "no joint 'actuator_ab' (1 names)"),
     (rclpy_payload(['actuator_ab', 'b'], [0.1], []), '1 positions for 2 names'),
@@ -88,7 +90,7 @@ def test_agrees_with_both_serializers_on_every_layout(others, where, frame, with
     (rclpy_payload(['actuator_ab'], [0.1], [])[:30], 'cut short (30 bytes)'),
     (b'\x00\x00' + rclpy_payload(['actuator_ab'], [0.1], [])[2:], 'not little-endian CDR'),
     (b'', 'not little-endian CDR (encapsulation missing)'),
-])
+], ids=lambda value: value if isinstance(value, str) else 'payload')
 def test_bad_messages_are_one_line_errors(payload, words):
     with pytest.raises(InputMessageError, match=r'^JointState input .*' + re.escape(words)):
         read_actuator(payload)
