@@ -1,8 +1,9 @@
 """Shared test set-up.
 
-DDS isolation: every test session (every xdist worker) gets its own random ROS_DOMAIN_ID and discovery on
-localhost only, set before anything imports rclpy, so that node processes started by the
-tests (which inherit the environment) and the in-process probes see only each other.
+DDS isolation: every test session (every xdist worker) gets its own random ROS_DOMAIN_ID
+and discovery on localhost only, set before anything imports rclpy, so that node processes
+started by the tests (which inherit the environment) and the in-process probes see only each
+other.
 """
 
 import os

@@ -1,8 +1,8 @@
 """`gear-kinematics rig`: the node end to end with a mock actuator and a monitor (issue 5).
 
 Each run starts the real node process over Fast DDS, on the test session's own private
-domain (`--keep-domain`: the rig's random one could be another xdist worker's). To keep the suite
-short the stroke runs at 4x the Table 2 rate (2 s instead of 8 s, same stroke length).
+domain (`--keep-domain`: the rig's random one could be another xdist worker's). To keep the
+suite short the stroke runs at 4x the Table 2 rate (2 s instead of 8 s, same stroke length).
 
 No test here depends on the machine's speed (issue 8): the passing runs give the latency
 check a bound of a minute, which only a node that stopped answering can miss (latency is a
