@@ -39,7 +39,7 @@ from gear_kinematics.errors import one_line, RecorderError
 from gear_kinematics.wire import msgdefs
 
 _POLL_S = 0.01  # the writer thread's wake-up period when idle
-_YIELD_EVERY = 64  # messages the writer thread handles before it lets the caller run
+_YIELD_EVERY = 8  # messages the writer thread handles before it lets the publishing thread run
 _UINT64_END = 2**64
 _RAW = (bytes, bytearray, memoryview)
 

@@ -237,19 +237,20 @@ class JointTrajectoryTemplate:
         writer.u32(1)                                   # points
         # Transform: translation (3) then rotation (4); Twist: linear (3) then angular (3).
         self._transforms = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0] * n
-        self._velocities = [0.0] * (6 * n)
-        self._accelerations = [0.0] * (6 * n)
+        twists = [0.0] * (6 * n)
         writer.u32(n)
         self._transforms_at = writer.f64(*self._transforms)
         writer.u32(n)
-        self._velocities_at = writer.f64(*self._velocities)
+        self._velocities_at = writer.f64(*twists)
         writer.u32(n)
-        self._accelerations_at = writer.f64(*self._accelerations)
+        self._accelerations_at = writer.f64(*twists)
         writer.stamp()                                  # time_from_start
         writer.pad()
         self._buffer = writer.buffer
         self._pack_transforms = struct.Struct(f'<{7 * n}d').pack_into
-        self._pack_twists = struct.Struct(f'<{6 * n}d').pack_into
+        # A twist is linear x, y then four zeros (z, angular): packed with zero padding, so
+        # that the interleaved x, y go in as given, with no list to build per message.
+        self._pack_twists = struct.Struct('<' + 'dd32x' * n).pack_into
 
     def encode(self, stamp_ns: int, position_xy: Sequence[float], velocity_xy: Sequence[float],
                acceleration_xy: Sequence[float]) -> bytes:
@@ -266,14 +267,8 @@ class JointTrajectoryTemplate:
         t[0::7] = position_xy[0::2]
         t[1::7] = position_xy[1::2]
         self._pack_transforms(buffer, self._transforms_at, *t)
-        v = self._velocities
-        v[0::6] = velocity_xy[0::2]
-        v[1::6] = velocity_xy[1::2]
-        self._pack_twists(buffer, self._velocities_at, *v)
-        a = self._accelerations
-        a[0::6] = acceleration_xy[0::2]
-        a[1::6] = acceleration_xy[1::2]
-        self._pack_twists(buffer, self._accelerations_at, *a)
+        self._pack_twists(buffer, self._velocities_at, *velocity_xy)
+        self._pack_twists(buffer, self._accelerations_at, *acceleration_xy)
         return bytes(buffer)
 
 
