@@ -12,6 +12,7 @@ diagnostic.
 
     .venv/bin/python bench/bench_node.py [--rate HZ] [--seconds S] [--rounds N]
     .venv/bin/python bench/bench_node.py --capacity [--seconds S] [--max-rate HZ]
+    .venv/bin/python bench/bench_node.py --hot CALLS
 
 Default mode (1 kHz): every sample answered, node p50 <= 1.5 x relay p50, node CPU per sample
 <= the relay's, node callback path. ``--capacity`` steps the rate 250, 500, 1000, 2000, 4000
@@ -56,6 +57,7 @@ OVERRUN = 'Input overrun'
 ANSWERED_MIN = 0.999
 P99_MAX_MS = 10.0
 CAPACITY_RATES = (250, 500, 1000, 2000, 4000)
+HOT_CALLS_MAX = 3000
 
 
 class Round(NamedTuple):
@@ -336,6 +338,48 @@ def run_capacity(driver: Driver, seconds: float, max_rate_hz: float) -> list[Rou
     return results
 
 
+def run_hot(calls: int) -> None:
+    """The node's ``take_inputs`` called ``calls`` times in a loop, in this process.
+
+    Issue 10's own baseline method (about 820 us over 1000 calls of the callback, no
+    subscribers): the same node class, in subscribe mode, one sample per call, with recording
+    off and on. The driver's context only; nothing subscribes to the node's outputs.
+    """
+    from rclpy.parameter import Parameter
+
+    from gear_kinematics.ros.node import GearKinematicsNode
+    print(f'\nhot loop: take_inputs called {calls} times per target, one sample each, '
+          'no subscribers')
+    print('| target | median per call (us) | p90 (us) |')
+    print('|---|---|---|')
+    step = SPAN_M / calls
+    payloads = [float64_cdr(S0_M + i * step) for i in range(calls)]
+    for record in (False, True):
+        record_dir = tempfile.mkdtemp(prefix='bench_hot_') if record else ''
+        context = Context()
+        rclpy.init(context=context)
+        node = GearKinematicsNode(context=context, parameter_overrides=[
+            Parameter('mode', value='subscribe'), Parameter('input_timeout_s', value=5.0),
+            Parameter('record_path', value=record_dir)])
+        took_us: list[float] = []
+        try:
+            clock = time.perf_counter_ns
+            for data in payloads:
+                entry_ns = clock()
+                node.take_inputs([data], entry_ns)
+                took_us.append((clock() - entry_ns) * 1e-3)
+            took_us = took_us[len(took_us) // 10:]   # after a warm-up tenth
+        finally:
+            node.close()
+            node.destroy_node()
+            rclpy.try_shutdown(context=context)
+            if record_dir:
+                shutil.rmtree(record_dir, ignore_errors=True)
+        print(f'| {"node +rec" if record else "node"} | {statistics.median(took_us):.1f} | '
+              f'{_percentile(took_us, 0.9):.1f} |')
+    print(calibration_line())
+
+
 def main() -> int:
     """Run the benchmark chosen by the arguments."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -347,10 +391,18 @@ def main() -> int:
                         help="step the rate up and report each target's capacity")
     parser.add_argument('--max-rate', type=float, default=64000.0,
                         help='--capacity: highest rate to try, Hz')
+    parser.add_argument('--hot', type=int, metavar='CALLS', default=0,
+                        help="call the node's take_inputs CALLS times in process instead")
     args = parser.parse_args()
     print(calibration_line(), flush=True)
     os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 101)))
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if args.hot:
+        if not 10 <= args.hot <= HOT_CALLS_MAX:
+            parser.error(f'--hot: CALLS must be 10 to {HOT_CALLS_MAX} (three records a call '
+                         "must fit the recorder's queue of 10 000, or some are dropped)")
+        run_hot(args.hot)
+        return 0
     driver = Driver()
     try:
         if args.capacity:
