@@ -486,13 +486,21 @@ def test_gear_position_sequence_over_a_loop(tmp_path):
 
 
 def test_gear_position_fault_on_bad_and_stale_input(tmp_path):
-    """gear/position is FAULT with no input, on bad input and on stale input; it recovers."""
+    """gear/position is FAULT with no input, on bad input and on stale input; it recovers.
+
+    The input timeout is an hour until the bad input has been seen and recovered from, then
+    set to 0.3 s (a runtime parameter): a loaded machine's pauses between the probe's
+    samples cannot make the input stale in the middle of the sequence (issue 8: seen with a
+    0.3 s timeout from the start, a stale FAULT and a late DOWN before the recovery).
+    """
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import String
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
     with probe() as p, node_process(tmp_path, {'mode': 'subscribe',
-                                               'input_timeout_s': 0.3}) as node:
+                                               'input_timeout_s': 3600.0}) as node:
         pub = p.node.create_publisher(Float64, 'actuator/length', 100)
         positions: list[str] = []
         p.node.create_subscription(String, 'gear/position',
@@ -504,12 +512,17 @@ def test_gear_position_fault_on_bad_and_stale_input(tmp_path):
         js = p.subscribe(JointState, 'joint_states')
         assert _feed_until_answered(p, pub, js, s0_m), node.output()
         # Each step waits for the indication it causes, by position in the sequence, so a
-        # fast next change cannot hide it (and a slow stale timeout cannot reorder it).
+        # fast next change cannot hide it.
         assert p.spin_until(lambda: positions[:2] == expected[:2], WAIT_S), positions
         pub.publish(Float64(data=math.nan))
         assert p.spin_until(lambda: positions[:3] == expected[:3], WAIT_S), positions
         pub.publish(Float64(data=0.5))
         assert p.spin_until(lambda: positions[:4] == expected[:4], WAIT_S), positions
+        client = AsyncParameterClient(p.node, 'gear_kinematics')
+        assert client.wait_for_services(timeout_sec=WAIT_S), node.output()
+        result = answered(p, lambda: client.set_parameters(
+            [Parameter('input_timeout_s', value=0.3)])).results[0]
+        assert result.successful, result.reason
         assert p.spin_until(lambda: positions[:5] == expected, WAIT_S), positions  # stale
         assert node.alive()
     assert positions == expected
