@@ -70,8 +70,14 @@ class NodeProcess:
         return self.stdout_path.read_text() + self.stderr_path.read_text()
 
     def close(self) -> None:
+        """Stop the node if it still runs: SIGINT first, SIGKILL only if that fails.
+
+        A node killed outright leaves its DDS participant and shared-memory ports behind for
+        its peers to time out; the probe destroyed just after once crashed (SIGSEGV in
+        ``destroy_node``, a loaded CI run of the overload test).
+        """
         if self.alive():
-            self.stop(signal.SIGKILL)
+            self.stop(signal.SIGINT)
         self._out.close()
         self._err.close()
 

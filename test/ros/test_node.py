@@ -184,9 +184,9 @@ def test_subscribe_mode_bad_input(tmp_path, bad_m, what):
 
         assert p.spin_until(error_named, WAIT_S), [statuses(a) for _, a in diags[n_diag:]]
         assert node.alive()
+        n_diag = len(diags)  # before the valid sample: its OK may arrive before its answer
         pub.publish(Float64(data=valid[1]))
         assert p.spin_until(lambda: _collect_valid(js, valid[1]), WAIT_S)
-        n_diag = len(diags)
         assert p.spin_until(lambda: any(_level(a, INPUT) == OK for _, a in diags[n_diag:]),
                             WAIT_S)
         assert node.alive()
