@@ -343,7 +343,7 @@ def run_hot(calls: int) -> None:
 
     Issue 10's own baseline method (about 820 us over 1000 calls of the callback, no
     subscribers): the same node class, in subscribe mode, one sample per call, with recording
-    off and on. The driver's context only; nothing subscribes to the node's outputs.
+    off and on. The node has an rclpy context of its own; nothing subscribes to its outputs.
     """
     from rclpy.parameter import Parameter
 

@@ -80,8 +80,9 @@ def test_agrees_with_both_serializers_on_every_layout(others, where, frame, with
         assert sample.s_dot_m_s == (velocity[index] if with_velocity else None)
 
 
-# Named by the words, not the payload: rclpy's bytes end in uninitialised padding, so ids
-# built from them differ between processes (and pytest-xdist's workers must agree on them).
+# Named by the words, not the payload: rclpy's bytes carry uninitialised padding (in the
+# alignment gaps and at the end), so ids built from them differ between processes, and
+# pytest-xdist's workers must agree on them.
 @pytest.mark.parametrize('payload, words', [
     (rclpy_payload(['joint_a'], [0.1], []), "no joint 'actuator_ab' (1 names)"),
     (rclpy_payload(['actuator_ab', 'b'], [0.1], []), '1 positions for 2 names'),
