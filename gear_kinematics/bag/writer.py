@@ -148,7 +148,7 @@ class _Worker:
         self._flush_interval_s = flush_interval_s
         self._custom_data = custom_data
         self._error = error
-        self._failed = False
+        self.failed = False  # read by the publishing thread on every write: a plain attribute
         self._durable = 0  # messages fsynced to disk
         self._timed = False  # any message written yet
         self._start_ns = 0
@@ -158,10 +158,6 @@ class _Worker:
         self._stop_lock = threading.RLock()  # re-entered if a signal handler calls stop()
         self.thread = threading.Thread(target=self._run, name='gear_kinematics.bag.writer',
                                        daemon=True)
-
-    @property
-    def failed(self) -> bool:
-        return self._failed
 
     def stop(self, timeout_s: float | None) -> None:
         """Ask the thread to drain, finish the file and write metadata.yaml; wait for it.
@@ -210,7 +206,7 @@ class _Worker:
         count = 0
         while queue:
             index, log_ns, publish_ns, sequence, data = queue.popleft()
-            if self._failed:
+            if self.failed:
                 self.dropped += 1
                 continue
             try:
@@ -235,7 +231,7 @@ class _Worker:
         return count
 
     def _flush(self) -> None:
-        if self._failed:
+        if self.failed:
             return
         try:
             self._mcap.flush()  # type: ignore[no-untyped-call]  # closes the chunk
@@ -247,7 +243,7 @@ class _Worker:
         self.file_bytes = self._stream.tell()
 
     def _fail(self, action: str, exc: BaseException) -> None:
-        self._failed = True
+        self.failed = True
         self._error.set(f'recording to {self._file_path} failed while {action}: '
                         f'{one_line(exc)}; {self._durable} messages are on disk '
                         f'(`gear-kinematics recover {self._directory}` indexes them)')
@@ -261,7 +257,7 @@ class _Worker:
         return meta.bag_metadata([span], topics, custom_data=self._custom_data)
 
     def _finish(self) -> None:
-        if not self._failed:
+        if not self.failed:
             try:
                 metadata = self.metadata()
                 self._mcap.add_metadata(meta.ROSBAG2_METADATA,
@@ -485,7 +481,11 @@ class Recorder:
             if not (0 <= log_time_ns < _UINT64_END and 0 <= publish_time_ns < _UINT64_END):
                 raise RecorderError(f'time out of range: log {log_time_ns!r}, publish '
                                     f'{publish_time_ns!r} ns')
-            data = entry.encode(message)
+            if type(message) is bytes and len(message) >= 4 and message[0] == 0 \
+                    and message[1] <= 1:
+                data = message   # the node's own CDR (the encoder's test, without its call)
+            else:
+                data = entry.encode(message)
         except Exception as exc:  # a bad message must not stop the node
             self._drop(f'cannot record a message on {topic}: {one_line(exc)}')
             return False

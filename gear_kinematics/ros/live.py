@@ -353,14 +353,14 @@ class LiveView:
         if channel.has_sinks():
             channel.log(payload, log_time=log_time_ns)
 
-    def update(self, state: StateSI, dyad_level: int, log_time_ns: int,
+    def update(self, state: Callable[[], StateSI], dyad_level: int, log_time_ns: int,
                stamp_ns: int | None = None) -> None:
         """Serve the mechanism at one sample: the dyad numbers, and the scene at 10 Hz.
 
         Parameters
         ----------
-        state : StateSI
-            The solved sample in SI units.
+        state : callable
+            Returns the solved sample in SI units; called only when something is due.
         dyad_level : int
             The guiding dyad's diagnostic level (0 OK, 1 WARN, 2 ERROR, 3 STALE).
         log_time_ns : int
@@ -376,14 +376,14 @@ class LiveView:
         if _due(self._last_dyad_ns, log_time_ns, DYAD_PERIOD_S):
             self._last_dyad_ns = log_time_ns
             if self._dyad.has_sinks():
-                self._dyad.log(self._dyad_numbers(state, dyad_level, stamp),
+                self._dyad.log(self._dyad_numbers(state(), dyad_level, stamp),
                                log_time=log_time_ns)
         if not (_due(self._last_scene_ns, log_time_ns, SCENE_PERIOD_S)
                 or dyad_level != self._last_dyad_level):
             return
         self._last_scene_ns = log_time_ns
         self._last_dyad_level = dyad_level
-        positions = self._positions_m(state)
+        positions = self._positions_m(state())
         if self._scene.has_sinks():
             self._scene.log(self.scene(positions, dyad_level, stamp), log_time=log_time_ns)
         if self._transforms.has_sinks():

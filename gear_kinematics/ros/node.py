@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 import math
 import sys
 import time
-from typing import Any, NamedTuple
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
@@ -53,7 +53,8 @@ from gear_kinematics.wire.encode import (
     string_cdr,
 )
 from gear_kinematics.wire.joint_state_input import read_input
-from gear_kinematics.wire.si import JOINT_NAMES, M_PER_MM, state_si
+from gear_kinematics.wire.sample import sample_program, SampleResult
+from gear_kinematics.wire.si import JOINT_NAMES, M_PER_MM, state_si, StateSI
 
 NODE_NAME = 'gear_kinematics'
 HARDWARE_ID = 'landing_gear_retraction_linkage'
@@ -70,14 +71,9 @@ STALE_CHECK_PERIOD_S = 0.05
 #: a stall it rides out without skipping; the smaller, the smaller the lag under overload.
 MAX_BATCH_SOLVED = 32
 
-class _Latest(NamedTuple):
-    """The last solved sample, from which its statuses are built when they are published."""
-
-    s_mm: float
-    d2_mm: float
-    mu_H_deg: float
-    mu_B_deg: float
-    previous_position: str | None
+#: The last solved sample (s_mm, its solution, the gear position before it), from which its
+#: statuses are built when they are published. A plain tuple: it is made for every sample.
+_Latest = tuple[float, SampleResult, 'str | None']
 
 
 class GearKinematicsNode(Node):
@@ -162,6 +158,7 @@ class GearKinematicsNode(Node):
         self._joints_topic = self._pub_joints.topic_name
         self._joint_states = JointStateTemplate(JOINT_NAMES, self.frame_id)
         self._joints = JointTrajectoryTemplate(MOBILE_JOINTS, self.frame_id)
+        self._solve = sample_program(self.geometry, self._joint_states, self._joints)
         self._markers = MechanismMarkers(self.geometry, self.frame_id)
         if self.mode == 'generate':
             self._pub_input = self._publisher(Float64, topics.INPUT)
@@ -296,6 +293,7 @@ class GearKinematicsNode(Node):
                 # The layouts hold the frame: rebuilt here, off the per-sample path.
                 self._joint_states = JointStateTemplate(JOINT_NAMES, self.frame_id)
                 self._joints = JointTrajectoryTemplate(MOBILE_JOINTS, self.frame_id)
+                self._solve = sample_program(self.geometry, self._joint_states, self._joints)
                 self._markers.frame_id = self.frame_id
                 if self._sinks.live is not None:
                     self._sinks.live.frame_id = self.frame_id
@@ -417,7 +415,7 @@ class GearKinematicsNode(Node):
 
     def _current_input_level(self) -> int | None:
         if self._latest is not None:
-            return health.input_level(self._limits, self._latest.s_mm)
+            return health.input_level(self._limits, self._latest[0])
         current = self._statuses.get(health.INPUT)
         return None if current is None else current.level
 
@@ -434,8 +432,8 @@ class GearKinematicsNode(Node):
         stamp = now_ns if stamp_ns is None else stamp_ns
         log_ns = now_ns if log_ns is None else log_ns
         try:
-            solution = solve_scalar(self.geometry, sample.s_mm, sample.s_dot_mm_s,
-                                    sample.s_ddot_mm_s2)
+            solved = self._solve(*divmod(stamp, 1_000_000_000), sample.s_mm,
+                                 sample.s_dot_mm_s, sample.s_ddot_mm_s2)
         except AssemblyError as exc:
             self.estimator.reset()  # an impossible length must not steer the rate estimate
             self._build_sample_statuses()
@@ -445,12 +443,9 @@ class GearKinematicsNode(Node):
             self._reject(f'actuator length {sample.s_mm * M_PER_MM!r} m rejected: '
                          f'{exc.reason}')
             return False
-        state = state_si(solution)
-        joint_states = self._joint_states.encode(stamp, state.joint_position,
-                                                 state.joint_velocity)
+        joint_states = self._joint_states.message()
         self._pub_joint_states.publish(joint_states)
-        joints = self._joints.encode(stamp, state.position_xy_m, state.velocity_xy_m_s,
-                                     state.acceleration_xy_m_s2)
+        joints = self._joints.message()
         self._pub_joints.publish(joints)
         sinks = self._sinks
         recorder = sinks.recorder
@@ -465,7 +460,7 @@ class GearKinematicsNode(Node):
         if last_marker is None or now_ns - last_marker >= _MARKER_PERIOD_NS \
                 or now_ns < last_marker:
             self._last_marker_ns = now_ns
-            markers = self._markers.encode(stamp, state)
+            markers = self._markers.encode(stamp, self._state_at(sample))
             self._pub_markers.publish(markers)
             self._sinks.record(self._pub_markers.topic_name, markers, now_ns)
         s_mm = sample.s_mm
@@ -473,24 +468,28 @@ class GearKinematicsNode(Node):
         # Levels only, per sample; the statuses' text is built when they are published.
         lim = self._limits
         previous = self._gear_position
-        self._latest = _Latest(s_mm, solution.d2_mm, solution.mu_H_deg, solution.mu_B_deg,
-                               previous)
+        d2, mu_h = solved.d2_mm, solved.mu_H_deg
+        self._latest = (s_mm, solved, previous)
         position = health.gear_position(self.geometry, s_mm, previous)
         if position != previous:
             self._publish_gear_position(position)
         levels = self._published_levels
         if (levels.get(health.INPUT) != health.input_level(lim, s_mm)
-                or levels.get(health.DYAD) != health.dyad_level(lim, solution.d2_mm,
-                                                                 solution.mu_H_deg)
+                or levels.get(health.DYAD) != health.dyad_level(lim, d2, mu_h)
                 or levels.get(health.TRANSMISSION_B) != health.transmission_b_level(
-                    lim, solution.mu_B_deg)):
+                    lim, solved.mu_B_deg)):
             self._publish_diagnostics()
         if live is not None:
-            live.update(state, health.dyad_level(lim, solution.d2_mm, solution.mu_H_deg),
+            live.update(lambda: self._state_at(sample), health.dyad_level(lim, d2, mu_h),
                         now_ns, stamp)
         if sinks.console is not None:
-            sinks.console.sample(s_mm, solution.d2_mm, solution.mu_H_deg, self._gear_position)
+            sinks.console.sample(s_mm, d2, mu_h, self._gear_position)
         return True
+
+    def _state_at(self, sample: ActuatorSample) -> StateSI:
+        """The whole state of a solved sample (what the per-sample program wrote, same bits)."""
+        return state_si(solve_scalar(self.geometry, sample.s_mm, sample.s_dot_mm_s,
+                                     sample.s_ddot_mm_s2))
 
     def _publish_gear_position(self, position: str) -> None:
         """Publish gear/position on change (latched, so late joiners get the last one)."""
@@ -508,11 +507,12 @@ class GearKinematicsNode(Node):
             return
         self._latest = None
         g = self.geometry
+        s_mm, solved, previous_position = latest
         self._statuses[health.INPUT] = health.input_status(
-            g, latest.s_mm, previous_position=latest.previous_position)
-        self._statuses[health.DYAD] = health.dyad_status(g, latest.d2_mm, latest.mu_H_deg)
+            g, s_mm, previous_position=previous_position)
+        self._statuses[health.DYAD] = health.dyad_status(g, solved.d2_mm, solved.mu_H_deg)
         self._statuses[health.TRANSMISSION_B] = health.transmission_b_status(
-            g, latest.mu_B_deg)
+            g, solved.mu_B_deg)
 
     def _set_status(self, status: health.Status) -> None:
         self._statuses[status.name] = status

@@ -26,13 +26,13 @@ Pure Python (struct only): no ROS import, so the layouts are tested without a RO
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 import struct
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 __all__ = ['CDR_LE', 'CdrWriter', 'DiagnosticStatusData', 'JointStateTemplate',
            'JointTrajectoryTemplate', 'MarkerArrayTemplate', 'MarkerSpec', 'diagnostic_array_cdr',
-           'float64_cdr', 'float64_value', 'split_stamp', 'string_cdr']
+           'float64_cdr', 'float64_value', 'split_stamp', 'string_cdr', 'Write']
 
 #: Encapsulation header: plain CDR, little endian, no options.
 CDR_LE = b'\x00\x01\x00\x00'
@@ -43,6 +43,19 @@ _STAMP = struct.Struct('<iI')
 _FLOAT64_MSG = struct.Struct('<4sd')
 _F64_LE = struct.Struct('<d')
 _F64_BE = struct.Struct('>d')
+
+
+class Write(NamedTuple):
+    """``pack_into(buffer, offset, *values)``: one patch of a template's numbers."""
+
+    pack_into: Callable[..., None]
+    buffer: bytearray
+    offset: int
+    values: tuple[Any, ...]
+
+
+#: A planar joint's transform after its x, y: z = 0 and the identity rotation (x, y, z, w).
+_TRANSFORM_REST = (0.0, 0.0, 0.0, 0.0, 1.0)
 
 
 def split_stamp(stamp_ns: int) -> tuple[int, int]:
@@ -204,11 +217,26 @@ class JointStateTemplate:
     def encode(self, stamp_ns: int, position: Sequence[float], velocity: Sequence[float]
                ) -> bytes:
         """The message stamped ``stamp_ns`` (ns) with ``position`` and ``velocity``."""
+        for pack_into, buffer, offset, values in self.writes(*divmod(stamp_ns, _NS_PER_S),
+                                                             position, velocity):
+            pack_into(buffer, offset, *values)
+        return bytes(self._buffer)
+
+    def writes(self, sec: Any, nanosec: Any, position: Sequence[Any], velocity: Sequence[Any]
+               ) -> list[Write]:
+        """The numbers of one message as writes into the template's buffer (see :class:`Write`).
+
+        :meth:`encode` makes them; the node's per-sample program (:mod:`gear_kinematics.wire.
+        sample`) compiles them into its code, and then takes the bytes with :meth:`message`.
+        """
         buffer = self._buffer
-        _STAMP.pack_into(buffer, self._stamp_at, *divmod(stamp_ns, _NS_PER_S))
-        self._values.pack_into(buffer, self._position_at, *position)
-        self._values.pack_into(buffer, self._velocity_at, *velocity)
-        return bytes(buffer)
+        return [Write(_STAMP.pack_into, buffer, self._stamp_at, (sec, nanosec)),
+                Write(self._values.pack_into, buffer, self._position_at, tuple(position)),
+                Write(self._values.pack_into, buffer, self._velocity_at, tuple(velocity))]
+
+    def message(self) -> bytes:
+        """The message as its buffer holds it now (after its :meth:`writes` were made)."""
+        return bytes(self._buffer)
 
 
 # --- trajectory_msgs/MultiDOFJointTrajectory ----------------------------------------------
@@ -236,10 +264,9 @@ class JointTrajectoryTemplate:
         writer.strings(self.joint_names)
         writer.u32(1)                                   # points
         # Transform: translation (3) then rotation (4); Twist: linear (3) then angular (3).
-        self._transforms = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0] * n
         twists = [0.0] * (6 * n)
         writer.u32(n)
-        self._transforms_at = writer.f64(*self._transforms)
+        self._transforms_at = writer.f64(*(0.0, 0.0, *_TRANSFORM_REST) * n)
         writer.u32(n)
         self._velocities_at = writer.f64(*twists)
         writer.u32(n)
@@ -261,15 +288,30 @@ class JointTrajectoryTemplate:
         position_xy, velocity_xy, acceleration_xy : sequence of float, shape (2 n,)
             Interleaved x0, y0, x1, y1, ... of each joint, in m, m/s and m/s^2.
         """
+        for pack_into, buffer, offset, values in self.writes(
+                *divmod(stamp_ns, _NS_PER_S), position_xy, velocity_xy, acceleration_xy):
+            pack_into(buffer, offset, *values)
+        return bytes(self._buffer)
+
+    def writes(self, sec: Any, nanosec: Any, position_xy: Sequence[Any],
+               velocity_xy: Sequence[Any], acceleration_xy: Sequence[Any]) -> list[Write]:
+        """The numbers of one message as writes into the template's buffer (see :class:`Write`).
+
+        As :meth:`JointStateTemplate.writes`; the arguments are :meth:`encode`'s.
+        """
         buffer = self._buffer
-        _STAMP.pack_into(buffer, self._stamp_at, *divmod(stamp_ns, _NS_PER_S))
-        t = self._transforms
-        t[0::7] = position_xy[0::2]
-        t[1::7] = position_xy[1::2]
-        self._pack_transforms(buffer, self._transforms_at, *t)
-        self._pack_twists(buffer, self._velocities_at, *velocity_xy)
-        self._pack_twists(buffer, self._accelerations_at, *acceleration_xy)
-        return bytes(buffer)
+        transforms: list[Any] = []
+        for i in range(len(self.joint_names)):   # translation x, y, 0; rotation identity
+            transforms += (position_xy[2 * i], position_xy[2 * i + 1], *_TRANSFORM_REST)
+        return [Write(_STAMP.pack_into, buffer, self._stamp_at, (sec, nanosec)),
+                Write(self._pack_transforms, buffer, self._transforms_at, tuple(transforms)),
+                Write(self._pack_twists, buffer, self._velocities_at, tuple(velocity_xy)),
+                Write(self._pack_twists, buffer, self._accelerations_at,
+                      tuple(acceleration_xy))]
+
+    def message(self) -> bytes:
+        """The message as its buffer holds it now (after its :meth:`writes` were made)."""
+        return bytes(self._buffer)
 
 
 # --- diagnostic_msgs/DiagnosticArray ------------------------------------------------------

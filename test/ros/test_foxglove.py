@@ -177,7 +177,7 @@ class Feeder:
         data = _joint_states_cdr(state, self.stamp_ns)
         self.sent[self.stamp_ns] = (s_mm, data)
         self.view.publish('/joint_states', data, self.stamp_ns)
-        self.view.update(state, self.dyad_level, self.stamp_ns)
+        self.view.update(lambda: state, self.dyad_level, self.stamp_ns)
 
     def _run(self) -> None:
         while not self._stop.wait(self.period_s):
