@@ -120,7 +120,7 @@ def main() -> int:
     base = statistics.median(runs['baseline'])
     print(f'\nper-sample path, {args.calls} calls a run, median of {args.rounds} runs '
           f'(baseline {args.rev}: _on_input, recording off)')
-    print('| target | median per call (us) | runs (us) | / baseline | on the issue\'s machine '
+    print("| target | median per call (us) | runs (us) | / baseline | on the issue's machine "
           '(us) |')
     print('|---|---|---|---|---|')
     for name, values in runs.items():
