@@ -15,9 +15,10 @@ diagnostic.
     .venv/bin/python bench/bench_node.py --hot CALLS
 
 Default mode (1 kHz): every sample answered, node p50 <= 1.5 x relay p50, node CPU per sample
-<= the relay's, node callback path. ``--capacity`` steps the rate 250, 500, 1000, 2000, 4000
-Hz and upward (doubling) until no target keeps up, and reports for each target the highest
-rate with >= 99.9 % answered and p99 <= 10 ms, and the p99 at about twice that rate.
+<= the relay's, node callback path beside the relay's (which prints it at exit).
+``--capacity`` steps the rate 250, 500, 1000, 2000, 4000 Hz and upward (doubling) until no
+target keeps up, and reports for each target the highest rate with >= 99.9 % answered and
+p99 <= 10 ms, and the p99 at about twice that rate.
 Verdicts are ratios and percentiles from this one run; the calibration line comes first.
 """
 
@@ -108,7 +109,7 @@ def _first_position(data: bytes) -> float:
     return float(struct.unpack_from('<d', data, pos)[0])
 
 
-def _start(target: str, ns: str, record_dir: str | None) -> subprocess.Popen[bytes]:
+def _start(target: str, ns: str, record_dir: str | None) -> subprocess.Popen[str]:
     if target == 'relay':
         cmd = [sys.executable, str(REPO / 'bench' / 'relay.py')]
     else:
@@ -120,7 +121,9 @@ def _start(target: str, ns: str, record_dir: str | None) -> subprocess.Popen[byt
         cmd += ['-p', 'mode:=subscribe', '-p', 'input_timeout_s:=5.0']
         if record_dir:
             cmd += ['-p', f'record_path:={record_dir}']
-    return subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL)
+    # The relay prints its callback path at exit; the node reports its own in /diagnostics.
+    return subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE if target == 'relay'
+                            else subprocess.DEVNULL, text=True)
 
 
 class Driver:
@@ -220,10 +223,13 @@ class Driver:
         finally:
             proc.send_signal(signal.SIGINT)
             try:
-                proc.wait(timeout=30)
+                out, _ = proc.communicate(timeout=30)
             except subprocess.TimeoutExpired:
                 proc.kill()
-                proc.wait()
+                out, _ = proc.communicate()
+            for line in (out or '').splitlines():
+                if line.startswith('callback_path_p50_us='):
+                    paths_us.append(float(line.split('=', 1)[1]))
             node.destroy_subscription(sub)
             node.destroy_subscription(diag)
             node.destroy_publisher(pub)
@@ -286,8 +292,12 @@ def run_default(driver: Driver, rate_hz: float, seconds: float, rounds: int) -> 
         cpu = med(name, 'cpu_us_per_sample') / med('relay', 'cpu_us_per_sample')
         print(f'{name} CPU per sample / relay CPU per sample = {cpu:.2f} (target <= 1): '
               f'{"PASS" if cpu <= 1.0 else "FAIL"}')
-    print(f'node +rec callback path p50 {med("node +rec", "callback_p50_us"):.1f} us '
-          "(the node's own measure, input taken to last publish)")
+    relay_path = med('relay', 'callback_p50_us')
+    for name in ('node', 'node +rec'):
+        path = med(name, 'callback_p50_us')
+        print(f'{name} callback path p50 {path:.1f} us, relay {relay_path:.1f} us: '
+              f'{path / relay_path:.2f} of it (node: input taken to last publish; relay: '
+              'callback entry to publish returned)')
     print(calibration_line(relay_p50))
     return results
 

@@ -2,12 +2,16 @@
 
 Float64 in on actuator/length, a seven-name JointState out on joint_states, with the same
 QoS as the gear_kinematics node and nothing else: what any rclpy node pays per message.
+At exit it prints its callback path's median (callback entry to the return of publish,
+``callback_path_p50_us=...``), which bench_node.py sets beside the node's.
 """
 
 from __future__ import annotations
 
 import signal
+import statistics
 import threading
+import time
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -29,13 +33,16 @@ class Relay(Node):
         self._pub = self.create_publisher(JointState, 'joint_states', qos)
         self._msg = JointState(name=list(JOINT_NAMES))
         self.create_subscription(Float64, 'actuator/length', self._on_input, qos)
+        self.paths_ns: list[int] = []
 
     def _on_input(self, msg: Float64) -> None:
+        entry_ns = time.perf_counter_ns()
         out = self._msg
         out.header.stamp = self.get_clock().now().to_msg()
         out.position = [msg.data, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
         out.velocity = [0.0] * 7
         self._pub.publish(out)
+        self.paths_ns.append(time.perf_counter_ns() - entry_ns)
 
 
 def main() -> None:
@@ -50,6 +57,9 @@ def main() -> None:
     while not stop.is_set():
         executor.spin_once(timeout_sec=0.1)
     executor.shutdown()
+    paths = node.paths_ns[len(node.paths_ns) // 10:]   # after a warm-up tenth
+    if paths:
+        print(f'callback_path_p50_us={statistics.median(paths) * 1e-3:.1f}', flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
 
