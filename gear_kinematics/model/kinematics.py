@@ -270,7 +270,9 @@ def _input_error(s: float, sd: float, sdd: float) -> AssemblyError:
 def scalar_solver(k: SolverConstants) -> Callable[[float, float, float], ScalarSolution]:
     """:func:`scalar_state` of one geometry, compiled by :mod:`gear_kinematics.model.trace`.
 
-    Traced once per geometry (a few ms) and kept for the 32 geometries used last.
+    Traced once per geometry (a few ms) and kept for the 32 geometries used last. The
+    constants are the key: two geometries whose constants compare equal share one function
+    (0.0 and -0.0 compare equal, so the sign of a zero output may be the other's).
     """
     return trace.compile_traced(
         lambda s, sd, sdd: scalar_state(k, s, sd, sdd, TracedOps),

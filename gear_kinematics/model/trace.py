@@ -14,12 +14,13 @@ same to the bit. Only what the function computes from constants alone is done on
 trace time (the same operations on the same floats, so the same bits).
 
 What a traced function may do with its arguments: ``+ - * /``, unary minus, ``abs``, the
-comparisons ``> < >= <=`` and ``&`` of comparisons, ``math.ceil``, and the functions of
-:data:`MATH` (``sqrt``, ``atan2``, ``copysign``, ``isfinite`` and ``pi``, as the :mod:`math`
-module has them). :func:`require` records a check that raises at run time, :func:`call` a
-call made for its effect (e.g. packing the values into a message buffer). Branching on a
-traced value (``if x > 0``) cannot be recorded and raises :class:`TypeError` at trace time.
-The result may nest tuples, lists and named tuples of traced values and constants.
+comparisons ``> < >= <=`` (not ``==``, which raises) and ``&`` of comparisons,
+``math.ceil``, and the functions of :data:`MATH` (``sqrt``, ``atan2``, ``copysign``,
+``isfinite`` and ``pi``, as the :mod:`math` module has them). :func:`require` records a
+check that raises at run time, :func:`call` a call made for its effect (e.g. packing the
+values into a message buffer). Branching on a traced value (``if x > 0``) cannot be
+recorded and raises :class:`TypeError` at trace time. The result may nest tuples, lists and
+named tuples of traced values and constants.
 
 Standard library only.
 """
@@ -109,7 +110,12 @@ class Traced:
         raise TypeError('a traced value has no truth value at trace time: the function '
                         'branches on its input, which straight-line code cannot record')
 
-    __hash__ = None  # type: ignore[assignment]  # == is not overloaded; keep it unhashable
+    def __eq__(self, other: object) -> bool:
+        # Not recorded: == on a traced value would compare the stand-ins, not the numbers.
+        raise TypeError('== and != on a traced value cannot be recorded; use < > <= >=')
+
+    __ne__ = __eq__
+    __hash__ = None  # type: ignore[assignment]
 
 
 def _function(tape: _Tape, name: str, function: Callable[..., Any]) -> str:

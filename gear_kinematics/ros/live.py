@@ -373,17 +373,21 @@ class LiveView:
             return
         stamp = log_time_ns if stamp_ns is None else stamp_ns
         self._tick(log_time_ns)
+        solved: StateSI | None = None     # state() once at most, and only for a client
         if _due(self._last_dyad_ns, log_time_ns, DYAD_PERIOD_S):
             self._last_dyad_ns = log_time_ns
             if self._dyad.has_sinks():
-                self._dyad.log(self._dyad_numbers(state(), dyad_level, stamp),
+                solved = state()
+                self._dyad.log(self._dyad_numbers(solved, dyad_level, stamp),
                                log_time=log_time_ns)
         if not (_due(self._last_scene_ns, log_time_ns, SCENE_PERIOD_S)
                 or dyad_level != self._last_dyad_level):
             return
         self._last_scene_ns = log_time_ns
         self._last_dyad_level = dyad_level
-        positions = self._positions_m(state())
+        if not (self._scene.has_sinks() or self._transforms.has_sinks()):
+            return
+        positions = self._positions_m(state() if solved is None else solved)
         if self._scene.has_sinks():
             self._scene.log(self.scene(positions, dyad_level, stamp), log_time=log_time_ns)
         if self._transforms.has_sinks():

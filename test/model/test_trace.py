@@ -181,3 +181,9 @@ def test_dyad_that_cannot_close_is_the_dyad_loop():
     with pytest.raises(AssemblyError) as info:
         gk.model.kinematics.solve_scalar(short, TABLE2.s0_mm)
     assert info.value.loop is Loop.DYAD
+
+
+def test_equality_of_traced_values_is_refused():
+    """== would compare the stand-ins at trace time, silently: it raises instead."""
+    with pytest.raises(TypeError, match='=='):
+        trace.compile_traced(lambda a, b: trace.MATH.sqrt(a) if a == b else b, ('a', 'b'))
