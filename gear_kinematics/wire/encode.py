@@ -17,7 +17,9 @@ Two speeds:
 * Templates for the per-sample messages (:class:`JointStateTemplate`,
   :class:`JointTrajectoryTemplate`, :func:`float64_cdr`): the layout is built once, with its
   strings (frame_id, names), and each sample only patches numbers in place with precompiled
-  :class:`struct.Struct` objects. A template is rebuilt only when a string changes.
+  :class:`struct.Struct` objects. A template is rebuilt only when a string changes. Its
+  ``writes`` name those patches (:class:`Write`): ``encode`` makes them, and the node's
+  per-sample program (:mod:`gear_kinematics.wire.sample`) compiles them into its code.
 * :class:`CdrWriter` for what has variable parts and is off the per-sample path (String,
   DiagnosticArray, and the layout of the markers, whose points are then patched).
 
