@@ -34,49 +34,41 @@ REPO = Path(__file__).resolve().parent.parent
 ISSUE_BASELINE_US = 820.0    # issue 10's cost per sample of the baseline, on its machine
 ISSUE_TARGET_US = 150.0      # its target for the callback path with recording on
 
-# The issue's method on the baseline: its node's _on_input(Float64), no subscribers.
-_BASELINE = """
+# Both runs: the node class of the tree on PYTHONPATH, in subscribe mode, no subscribers.
+_NODE = """
 import statistics, sys, tempfile, time
 import rclpy
 from rclpy.parameter import Parameter
-from std_msgs.msg import Float64
 from gear_kinematics.ros.node import GearKinematicsNode
 calls, record = int(sys.argv[1]), sys.argv[2] == 'rec'
 rclpy.init()
 node = GearKinematicsNode(parameter_overrides=[
     Parameter('mode', value='subscribe'), Parameter('input_timeout_s', value=5.0),
     Parameter('record_path', value=tempfile.mkdtemp() if record else '')])
+lengths_m = [0.45 + i * 0.15 / calls for i in range(calls)]
 took = []
-for i in range(calls):
-    msg = Float64(data=0.45 + i * 0.15 / calls)
+"""
+_REPORT = """
+print(statistics.median(took[calls // 10:]) * 1e-3)
+node.close()
+"""
+# The issue's method on the baseline: its node's _on_input(Float64).
+_BASELINE = _NODE + """
+from std_msgs.msg import Float64
+for s_m in lengths_m:
+    msg = Float64(data=s_m)
     start = time.perf_counter_ns()
     node._on_input(msg)
     took.append(time.perf_counter_ns() - start)
-print(statistics.median(took[calls // 10:]) * 1e-3)
-node.close()
-"""
-
+""" + _REPORT
 # Today's node, as bench_node.py --hot: take_inputs of one raw sample a call.
-_TODAY = """
-import statistics, sys, tempfile, time
-import rclpy
-from rclpy.parameter import Parameter
-from gear_kinematics.ros.node import GearKinematicsNode
+_TODAY = _NODE + """
 from gear_kinematics.wire.encode import float64_cdr
-calls, record = int(sys.argv[1]), sys.argv[2] == 'rec'
-rclpy.init()
-node = GearKinematicsNode(parameter_overrides=[
-    Parameter('mode', value='subscribe'), Parameter('input_timeout_s', value=5.0),
-    Parameter('record_path', value=tempfile.mkdtemp() if record else '')])
-payloads = [float64_cdr(0.45 + i * 0.15 / calls) for i in range(calls)]
-took = []
-for data in payloads:
+for data in [float64_cdr(s_m) for s_m in lengths_m]:
     start = time.perf_counter_ns()
     node.take_inputs([data], start)
     took.append(time.perf_counter_ns() - start)
-print(statistics.median(took[calls // 10:]) * 1e-3)
-node.close()
-"""
+""" + _REPORT
 
 
 def _median_us(code: str, tree: Path, calls: int, record: bool) -> float:
