@@ -4,7 +4,8 @@
 and ``joint_states`` every tick at ``--rate-hz``, prints ``ready`` once the bag is open, and
 runs until it is killed. ``--mode fsize`` sets RLIMIT_FSIZE to ``--limit-bytes`` (a full disk
 as the recorder sees it: writes fail with EFBIG), writes ``--messages`` messages as fast as it
-can, closes, and prints one JSON line of what the recorder reported.
+can (waiting after the first half until the writer has failed), closes, and prints one JSON
+line of what the recorder reported.
 """
 
 import argparse
@@ -60,8 +61,14 @@ def _fsize_mode(args: argparse.Namespace) -> int:
     try:
         for tick in range(args.messages):
             queued += recorder.write('joint_states', _joint_state(tick), time.time_ns())
-            if tick % 200 == 199:
-                time.sleep(0.01)  # let the writer thread hit the limit while we keep going
+            if tick == args.messages // 2:
+                # Wait for the writer thread to hit the limit (its flush every 0.05 s writes
+                # this first half, over 80 kB), so that the second half is written after the
+                # failure: a starved writer would otherwise take every message before its
+                # first flush, and fail only then.
+                deadline = time.monotonic() + 30.0
+                while recorder.error is None and time.monotonic() < deadline:
+                    time.sleep(0.01)
         recorder.close()
     except BaseException as exc:  # the point of the test: nothing may come out of here
         raised = repr(exc)
