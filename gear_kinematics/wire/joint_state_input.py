@@ -84,6 +84,9 @@ def read_actuator(data: bytes, joint: bytes = ACTUATOR_JOINT.encode()) -> Stampe
                                 f'(encapsulation {bytes(data[:2]).hex() or "missing"})')
     try:
         sec, nanosec = _STAMP.unpack_from(data, _BODY)
+        if nanosec >= 1_000_000_000:   # builtin_interfaces/Time: nanosec in [0, 1e9)
+            raise InputMessageError(f'JointState input has a stamp of {nanosec} nanosec '
+                                    '(not below 1e9)')
         offset = _BODY + 8
         (length,) = _U32.unpack_from(data, offset)               # header.frame_id
         offset = _align(offset + 4 + length, 4)

@@ -91,6 +91,9 @@ def test_agrees_with_both_serializers_on_every_layout(others, where, frame, with
     (rclpy_payload(['actuator_ab'], [0.1], [])[:30], 'cut short (30 bytes)'),
     (b'\x00\x00' + rclpy_payload(['actuator_ab'], [0.1], [])[2:], 'not little-endian CDR'),
     (b'', 'not little-endian CDR (encapsulation missing)'),
+    # A stamp past int32 seconds once normalised: the outputs could not carry it.
+    (rclpy_payload(['actuator_ab'], [0.1], [], sec=2**31 - 1, nanosec=4_000_000_000),
+     'stamp of 4000000000 nanosec (not below 1e9)'),
 ], ids=lambda value: value if isinstance(value, str) else 'payload')
 def test_bad_messages_are_one_line_errors(payload, words):
     with pytest.raises(InputMessageError, match=r'^JointState input .*' + re.escape(words)):
