@@ -32,7 +32,7 @@ from std_msgs.msg import Float64
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 import gear_kinematics as gk
-from gear_kinematics.wire.si import JOINT_NAMES
+from gear_kinematics.wire.si import JOINT_NAMES, state_si
 
 GEOMETRY = gk.load_geometry()
 DYAD = 'gear_kinematics: Guiding dyad'
@@ -439,6 +439,13 @@ def test_parameter_updates_validated(tmp_path):
         frames = [m.header.frame_id for _, m in js]
         # Once changed, it stays: no message after the first 'fuselage' has the old frame.
         assert set(frames[frames.index('fuselage'):]) == {'fuselage'}
+        # And the numbers still come from the solve (the per-sample program is recompiled
+        # for the new templates): each message's joints are the model's at its own length.
+        for _, msg in js[frames.index('fuselage'):]:
+            expected = state_si(gk.solve(GEOMETRY, msg.position[0] * 1e3,
+                                         msg.velocity[0] * 1e3))
+            np.testing.assert_allclose(msg.position, expected.joint_position, rtol=1e-12,
+                                       atol=1e-12)
 
 
 def _drive_clock(p, clock_pub, sim_ns: int, seconds: float, step_ns: int = 10_000_000,
