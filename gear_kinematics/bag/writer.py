@@ -108,11 +108,12 @@ class _Encoder:
         self._serialize = serializer.serialize
 
     def __call__(self, message: Any) -> bytes:
+        """The bytes of anything but ``bytes`` (which :meth:`Recorder.write` takes as they are).
+
+        Either way, :meth:`Recorder.write` then checks the encapsulation header.
+        """
         if isinstance(message, _RAW):
-            raw = message if isinstance(message, bytes) else bytes(message)  # caller may reuse
-            if len(raw) < 4 or raw[0] != 0 or raw[1] > 1:
-                raise RecorderError('not CDR: no CDR_LE/CDR_BE encapsulation header')
-            return raw
+            return bytes(message)  # a bytearray or memoryview the caller may reuse
         return self._serialize(message, self.type_name)
 
 
@@ -481,11 +482,10 @@ class Recorder:
             if not (0 <= log_time_ns < _UINT64_END and 0 <= publish_time_ns < _UINT64_END):
                 raise RecorderError(f'time out of range: log {log_time_ns!r}, publish '
                                     f'{publish_time_ns!r} ns')
-            if type(message) is bytes and len(message) >= 4 and message[0] == 0 \
-                    and message[1] <= 1:
-                data = message   # the node's own CDR (the encoder's test, without its call)
-            else:
-                data = entry.encode(message)
+            # bytes (the node's own CDR) as they are, with no call to the encoder
+            data = message if type(message) is bytes else entry.encode(message)
+            if len(data) < 4 or data[0] != 0 or data[1] > 1:
+                raise RecorderError('not CDR: no CDR_LE/CDR_BE encapsulation header')
         except Exception as exc:  # a bad message must not stop the node
             self._drop(f'cannot record a message on {topic}: {one_line(exc)}')
             return False

@@ -53,6 +53,7 @@ from gear_kinematics.errors import LiveViewError
 from gear_kinematics.model.geometry import Geometry
 from gear_kinematics.model.topology import FIXED_JOINTS, LinkGroup, LINKS, MOBILE_JOINTS
 from gear_kinematics.wire import msgdefs
+from gear_kinematics.wire.encode import split_stamp
 from gear_kinematics.wire.si import M_PER_MM, StateSI
 
 SCENE_TOPIC = '/mechanism/scene'
@@ -222,7 +223,7 @@ def _color(rgba: tuple[float, float, float, float]) -> Color:
 
 
 def _timestamp(time_ns: int) -> Timestamp:
-    sec, nsec = divmod(time_ns, 1_000_000_000)
+    sec, nsec = split_stamp(time_ns)
     return Timestamp(sec, nsec)
 
 
@@ -420,7 +421,7 @@ class LiveView:
                       stamp_ns: int) -> dict[str, object]:
         g = self._geometry
         d2_mm = state.d2_m / M_PER_MM
-        sec, nsec = divmod(stamp_ns, 1_000_000_000)
+        sec, nsec = split_stamp(stamp_ns)
         return {
             'header': {'stamp': {'sec': sec, 'nsec': nsec}, 'frame_id': self.frame_id},
             'mu_H_deg': math.degrees(state.mu_H_rad),

@@ -50,6 +50,7 @@ from gear_kinematics.wire.encode import (
     float64_cdr,
     JointStateTemplate,
     JointTrajectoryTemplate,
+    split_stamp,
     string_cdr,
 )
 from gear_kinematics.wire.joint_state_input import read_input
@@ -432,7 +433,7 @@ class GearKinematicsNode(Node):
         stamp = now_ns if stamp_ns is None else stamp_ns
         log_ns = now_ns if log_ns is None else log_ns
         try:
-            solved = self._solve(*divmod(stamp, 1_000_000_000), sample.s_mm,
+            solved = self._solve(*split_stamp(stamp), sample.s_mm,
                                  sample.s_dot_mm_s, sample.s_ddot_mm_s2)
         except AssemblyError as exc:
             self.estimator.reset()  # an impossible length must not steer the rate estimate

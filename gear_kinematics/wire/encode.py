@@ -219,7 +219,7 @@ class JointStateTemplate:
     def encode(self, stamp_ns: int, position: Sequence[float], velocity: Sequence[float]
                ) -> bytes:
         """The message stamped ``stamp_ns`` (ns) with ``position`` and ``velocity``."""
-        for pack_into, buffer, offset, values in self.writes(*divmod(stamp_ns, _NS_PER_S),
+        for pack_into, buffer, offset, values in self.writes(*split_stamp(stamp_ns),
                                                              position, velocity):
             pack_into(buffer, offset, *values)
         return bytes(self._buffer)
@@ -291,7 +291,7 @@ class JointTrajectoryTemplate:
             Interleaved x0, y0, x1, y1, ... of each joint, in m, m/s and m/s^2.
         """
         for pack_into, buffer, offset, values in self.writes(
-                *divmod(stamp_ns, _NS_PER_S), position_xy, velocity_xy, acceleration_xy):
+                *split_stamp(stamp_ns), position_xy, velocity_xy, acceleration_xy):
             pack_into(buffer, offset, *values)
         return bytes(self._buffer)
 
@@ -424,7 +424,7 @@ class MarkerArrayTemplate:
             The marker's pose position (x, y, z) in m, or None to keep it.
         """
         buffer = self._buffer
-        sec, nanosec = divmod(stamp_ns, _NS_PER_S)
+        sec, nanosec = split_stamp(stamp_ns)
         for at in self._stamps_at:
             _STAMP.pack_into(buffer, at, sec, nanosec)
         for pack, at, xyz in zip(self._packs, self._points_at, points, strict=True):
