@@ -72,8 +72,7 @@ STALE_CHECK_PERIOD_S = 0.05
 #: a stall it rides out without skipping; the smaller, the smaller the lag under overload.
 MAX_BATCH_SOLVED = 32
 
-#: The last solved sample (s_mm, its solution, the gear position before it), from which its
-#: statuses are built when they are published. A plain tuple: it is made for every sample.
+#: The last sample (s_mm, its result, the position before it): a tuple, made every sample.
 _Latest = tuple[float, SampleResult, 'str | None']
 
 
@@ -157,9 +156,7 @@ class GearKinematicsNode(Node):
         self._pub_gear_position = self._publisher(String, topics.GEAR_POSITION)
         self._joint_states_topic = self._pub_joint_states.topic_name
         self._joints_topic = self._pub_joints.topic_name
-        self._joint_states = JointStateTemplate(JOINT_NAMES, self.frame_id)
-        self._joints = JointTrajectoryTemplate(MOBILE_JOINTS, self.frame_id)
-        self._solve = sample_program(self.geometry, self._joint_states, self._joints)
+        self._make_templates()
         self._markers = MechanismMarkers(self.geometry, self.frame_id)
         if self.mode == 'generate':
             self._pub_input = self._publisher(Float64, topics.INPUT)
@@ -284,6 +281,12 @@ class GearKinematicsNode(Node):
 
     # Parameters -------------------------------------------------------------------------
 
+    def _make_templates(self) -> None:
+        """The per-sample messages' layouts for ``frame_id``, and the program that fills them."""
+        self._joint_states = JointStateTemplate(JOINT_NAMES, self.frame_id)
+        self._joints = JointTrajectoryTemplate(MOBILE_JOINTS, self.frame_id)
+        self._solve = sample_program(self.geometry, self._joint_states, self._joints)
+
     def _float(self, name: str) -> float:
         return float(self.get_parameter(name).value)
 
@@ -291,10 +294,7 @@ class GearKinematicsNode(Node):
         for param in params:
             if param.name == 'frame_id':
                 self.frame_id = param.value
-                # The layouts hold the frame: rebuilt here, off the per-sample path.
-                self._joint_states = JointStateTemplate(JOINT_NAMES, self.frame_id)
-                self._joints = JointTrajectoryTemplate(MOBILE_JOINTS, self.frame_id)
-                self._solve = sample_program(self.geometry, self._joint_states, self._joints)
+                self._make_templates()   # the layouts hold the frame
                 self._markers.frame_id = self.frame_id
                 if self._sinks.live is not None:
                     self._sinks.live.frame_id = self.frame_id
@@ -489,8 +489,7 @@ class GearKinematicsNode(Node):
 
     def _state_at(self, sample: ActuatorSample) -> StateSI:
         """The whole state of a solved sample (what the per-sample program wrote, same bits)."""
-        return state_si(solve_scalar(self.geometry, sample.s_mm, sample.s_dot_mm_s,
-                                     sample.s_ddot_mm_s2))
+        return state_si(solve_scalar(self.geometry, *sample))   # s_mm and its two rates
 
     def _publish_gear_position(self, position: str) -> None:
         """Publish gear/position on change (latched, so late joiners get the last one)."""
