@@ -6,11 +6,6 @@ its ``ops`` object provides: :class:`ScalarOps` (Python floats and :mod:`math`, 
 per-sample path), :class:`ArrayOps` (numpy over a leading stations axis, in windows that stay
 in cache) or :class:`ComplexStepOps` (complex steps, for the exact sensitivities of
 :mod:`gear_kinematics.model.sensitivity`). One kernel, so the three agree by construction.
-
-:class:`TracedOps` are the scalar operations recorded by :mod:`gear_kinematics.model.trace`:
-the kernel traced once per geometry into straight-line code, which :func:`solve_scalar`
-(in :mod:`gear_kinematics.model.kinematics`) and the node's per-sample program run. It performs
-the scalar path's operations in its order, so it gives the same bits.
 """
 
 from __future__ import annotations
@@ -23,7 +18,6 @@ import numpy as np
 import numpy.typing as npt
 
 from gear_kinematics.errors import AssemblyError, Loop
-from gear_kinematics.model import trace
 from gear_kinematics.model.geometry import SolverConstants
 from gear_kinematics.model.topology import ANGLES, BLOCK_JOINTS, DYAD_JOINT, STORAGE_ORDER
 
@@ -43,13 +37,12 @@ class ScalarOps:
     sqrt = staticmethod(math.sqrt)
     atan2 = staticmethod(math.atan2)
     fabs = staticmethod(abs)
-    isfinite = staticmethod(math.isfinite)
-    check = staticmethod(trace.require)
 
-    @classmethod
-    def require(cls, ok: Any, s: Any, reason: Loop) -> None:
+    @staticmethod
+    def require(ok: Any, s: Any, reason: Loop) -> None:
         """Raise AssemblyError for ``reason`` unless the loop closes (``ok``)."""
-        cls.check(ok, _station_error, s, reason)
+        if not ok:
+            raise AssemblyError(0, float(s), reason)
 
     @staticmethod
     def block(k: SolverConstants, cb: float, sb: float, bd: float, bdd: float
@@ -82,23 +75,6 @@ class ScalarOps:
         vel.append(h[1])
         acc.append(h[2])
         return pos, vel, acc, angles, rates
-
-
-def _station_error(s: Any, reason: str | Loop) -> AssemblyError:
-    """The AssemblyError of a scalar call at actuator length ``s`` (mm)."""
-    return AssemblyError(0, float(s), reason)
-
-
-class TracedOps(ScalarOps):
-    """The scalar operations, recorded on :class:`~gear_kinematics.model.trace.Traced` values.
-
-    ``block`` and ``finish`` are the scalar path's own (plain arithmetic records as it runs);
-    the math functions and the checks are recorded for the generated code to run.
-    """
-
-    sqrt = staticmethod(trace.MATH.sqrt)
-    atan2 = staticmethod(trace.MATH.atan2)
-    isfinite = staticmethod(trace.MATH.isfinite)
 
 
 class ArrayOps:

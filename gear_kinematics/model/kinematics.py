@@ -25,9 +25,8 @@ path) and the vectorised call (numpy arrays over a leading stations axis).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
-import functools
 import math
 from typing import Any, NamedTuple
 
@@ -35,9 +34,8 @@ import numpy as np
 import numpy.typing as npt
 
 from gear_kinematics.errors import AssemblyError, Loop
-from gear_kinematics.model import trace
-from gear_kinematics.model.geometry import Geometry, SolverConstants
-from gear_kinematics.model.kernel import kernel, ScalarOps, solve_arrays, TracedOps
+from gear_kinematics.model.geometry import Geometry
+from gear_kinematics.model.kernel import kernel, ScalarOps, solve_arrays
 from gear_kinematics.model.topology import (
     ANGLES,
     MOBILE_JOINTS,
@@ -216,9 +214,8 @@ def solve_scalar(geometry: Geometry, s_mm: float, s_dot_mm_s: float = 0.0,
                  s_ddot_mm_s2: float = 0.0) -> ScalarSolution:
     """Solve the linkage at one actuator length, in plain floats (the node's per-sample path).
 
-    The kernel of :func:`solve` on Python floats and :mod:`math`, with no numpy call,
-    compiled once per geometry to straight-line code (:func:`scalar_solver`): the same
-    operations, so the same bits as a scalar :func:`solve`.
+    The kernel of :func:`solve` on Python floats and :mod:`math`, with no numpy call: the
+    same operations, so the same bits as a scalar :func:`solve`.
 
     Parameters
     ----------
@@ -234,18 +231,10 @@ def solve_scalar(geometry: Geometry, s_mm: float, s_dot_mm_s: float = 0.0,
         (:attr:`~gear_kinematics.errors.AssemblyError.loop` says which), or rates that
         overflow.
     """
-    return scalar_solver(geometry.solver_constants)(s_mm, s_dot_mm_s, s_ddot_mm_s2)
-
-
-def scalar_state(k: SolverConstants, s: Any, sd: Any, sdd: Any, ops: Any = ScalarOps
-                 ) -> ScalarSolution:
-    """The checked scalar state: the inputs finite, the kernel, then no rate overflowed.
-
-    Run on floats with :class:`~gear_kinematics.model.kernel.ScalarOps` (interpreted), or
-    traced with :class:`~gear_kinematics.model.kernel.TracedOps` (see :func:`scalar_solver`).
-    """
-    ops.check(ops.isfinite(s) & ops.isfinite(sd) & ops.isfinite(sdd), _input_error, s, sd, sdd)
-    pos, vel, acc, angle, rate, d2, d2_rate, mu_h, mu_b = kernel(k, s, sd, sdd, ops)
+    if not (math.isfinite(s_mm) and math.isfinite(s_dot_mm_s) and math.isfinite(s_ddot_mm_s2)):
+        _check_finite((s_mm, s_dot_mm_s, s_ddot_mm_s2), _RATE_NAMES)
+    pos, vel, acc, angle, rate, d2, d2_rate, mu_h, mu_b = kernel(
+        geometry.solver_constants, s_mm, s_dot_mm_s, s_ddot_mm_s2, ScalarOps)
     # One sum finds an inf or NaN among the rates (a sum of finite values that overflows is
     # an overflow too); positions and angles are finite for finite inputs.
     total = d2_rate + sum(rate)
@@ -253,30 +242,10 @@ def scalar_state(k: SolverConstants, s: Any, sd: Any, sdd: Any, ops: Any = Scala
         total += x + y
     for x, y in acc:
         total += x + y
-    ops.check(ops.isfinite(total), AssemblyError, 0, s, REASON_OVERFLOW)
-    return ScalarSolution(s, sd, sdd, pos, vel, acc, angle, rate, d2, d2_rate, mu_h, mu_b)
-
-
-def _input_error(s: float, sd: float, sdd: float) -> AssemblyError:
-    """The error naming the first input that is not finite."""
-    try:
-        _check_finite((s, sd, sdd), _RATE_NAMES)
-    except AssemblyError as exc:
-        return exc
-    raise AssertionError('all inputs are finite')  # pragma: no cover
-
-
-@functools.lru_cache(maxsize=32)
-def scalar_solver(k: SolverConstants) -> Callable[[float, float, float], ScalarSolution]:
-    """:func:`scalar_state` of one geometry, compiled by :mod:`gear_kinematics.model.trace`.
-
-    Traced once per geometry (a few ms) and kept for the 32 geometries used last. The
-    constants are the key: two geometries whose constants compare equal share one function
-    (0.0 and -0.0 compare equal, so the sign of a zero output may be the other's).
-    """
-    return trace.compile_traced(
-        lambda s, sd, sdd: scalar_state(k, s, sd, sdd, TracedOps),
-        ('s_mm', 's_dot_mm_s', 's_ddot_mm_s2'), name='solve_scalar')
+    if not math.isfinite(total):
+        raise AssemblyError(0, float(s_mm), REASON_OVERFLOW)
+    return ScalarSolution(s_mm, s_dot_mm_s, s_ddot_mm_s2, pos, vel, acc, angle, rate, d2,
+                          d2_rate, mu_h, mu_b)
 
 
 def _scalar_as_solution(one: ScalarSolution) -> Solution:

@@ -1,15 +1,14 @@
 """The one place where the library's mm and degrees become ROS's SI units (REP 103).
 
 Also defines the seven lower pairs the node reports in sensor_msgs/JointState. Plain floats
-and :mod:`math` (:func:`state_si`); on the node's per-sample path the same conversion is
-compiled with the solve (:mod:`gear_kinematics.wire.sample`). No ROS import, so the
+and :mod:`math` on the node's per-sample path (:func:`state_si`); no ROS import, so the
 conversion is tested without a ROS graph.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 from gear_kinematics.model.kinematics import FloatArray, ScalarSolution, Solution
 from gear_kinematics.model.topology import ANGLES, JOINT_NAMES, MOBILE_JOINTS, STORAGE_ORDER
@@ -17,8 +16,7 @@ from gear_kinematics.model.topology import ANGLES, JOINT_NAMES, MOBILE_JOINTS, S
 M_PER_MM = 1e-3
 RAD_PER_DEG = math.pi / 180.0
 
-__all__ = ['JOINT_NAMES', 'M_PER_MM', 'RAD_PER_DEG', 'StateSI', 'convert', 'lower_pairs',
-           'state_si']
+__all__ = ['JOINT_NAMES', 'M_PER_MM', 'RAD_PER_DEG', 'StateSI', 'lower_pairs', 'state_si']
 
 # Rows of the solver's joint arrays in MOBILE_JOINTS order (B, D, E, F, H, I, J, K, L).
 _ROWS = tuple(STORAGE_ORDER.index(name) for name in MOBILE_JOINTS)
@@ -63,34 +61,32 @@ class StateSI(NamedTuple):
         return _pairs(self.acceleration_xy_m_s2)
 
 
-def _wrap_rad(angle: float, xp: Any = math) -> float:
+def _wrap_rad(angle: float) -> float:
     """Wrap an angle in rad to (-pi, pi]."""
-    wrapped: float = angle - 2.0 * xp.pi * xp.ceil((angle - xp.pi) / (2.0 * xp.pi))
-    return wrapped
+    return angle - 2.0 * math.pi * math.ceil((angle - math.pi) / (2.0 * math.pi))
 
 
-def _interior(from_rad: float, to_rad: float, from_rate: float, to_rate: float,
-              xp: Any = math) -> tuple[float, float]:
+def _interior(from_rad: float, to_rad: float, from_rate: float, to_rate: float
+              ) -> tuple[float, float]:
     """Unsigned angle between two directions and its rate, in rad and rad/s."""
-    signed = _wrap_rad(to_rad - from_rad, xp)
-    return abs(signed), xp.copysign(1.0, signed) * (to_rate - from_rate)
+    signed = _wrap_rad(to_rad - from_rad)
+    return abs(signed), math.copysign(1.0, signed) * (to_rate - from_rate)
 
 
 def lower_pairs(alpha: float, beta: float, delta: float, nu: float, lam: float,
-                rates: tuple[float, float, float, float, float], s_m: float, s_dot_m_s: float,
-                xp: Any = math) -> tuple[list[float], list[float]]:
+                rates: tuple[float, float, float, float, float], s_m: float, s_dot_m_s: float
+                ) -> tuple[list[float], list[float]]:
     """Positions and velocities of :data:`JOINT_NAMES` from the Table 2 directions (rad).
 
     alpha is B->A, beta C->B, delta C->I, nu H->G and lambda I->H; ``rates`` holds their
-    time derivatives in the same order (rad/s). ``xp`` is :mod:`math`, or
-    :data:`gear_kinematics.model.trace.MATH` to trace it.
+    time derivatives in the same order (rad/s).
     """
     a_dot, b_dot, d_dot, n_dot, l_dot = rates
-    pi = xp.pi
-    joint_b = _interior(alpha, beta + pi, a_dot, b_dot, xp)      # B->A to B->C
-    joint_i = _interior(delta + pi, lam, d_dot, l_dot, xp)       # I->C to I->H
-    joint_h = _interior(nu, lam + pi, n_dot, l_dot, xp)          # H->G to H->I
-    positions = [s_m, _wrap_rad(alpha + pi, xp), _wrap_rad(beta, xp), _wrap_rad(nu + pi, xp),
+    pi = math.pi
+    joint_b = _interior(alpha, beta + pi, a_dot, b_dot)      # B->A to B->C
+    joint_i = _interior(delta + pi, lam, d_dot, l_dot)       # I->C to I->H
+    joint_h = _interior(nu, lam + pi, n_dot, l_dot)          # H->G to H->I
+    positions = [s_m, _wrap_rad(alpha + pi), _wrap_rad(beta), _wrap_rad(nu + pi),
                  joint_b[0], joint_i[0], joint_h[0]]
     velocities = [s_dot_m_s, a_dot, b_dot, n_dot, joint_b[1], joint_i[1], joint_h[1]]
     return positions, velocities
@@ -108,9 +104,8 @@ def _flat_si(rows: list[tuple[float, float]] | list[list[float]]) -> list[float]
 def state_si(solution: ScalarSolution | Solution) -> StateSI:
     """Convert one station to SI units.
 
-    ``solution`` is :func:`~gear_kinematics.model.kinematics.solve_scalar`'s result (plain
-    floats) or a scalar :class:`Solution`. The node's per-sample path runs the same
-    conversion compiled with the solve (:mod:`gear_kinematics.wire.sample`).
+    ``solution`` is :func:`~gear_kinematics.model.kinematics.solve_scalar`'s result (the
+    node's path, plain floats) or a scalar :class:`Solution`.
     """
     if isinstance(solution, Solution):
         solution = ScalarSolution(
@@ -119,11 +114,6 @@ def state_si(solution: ScalarSolution | Solution) -> StateSI:
             solution.acceleration.data.tolist(), solution.angle_deg.data.tolist(),
             solution.angle_rate_deg_s.data.tolist(), float(solution.d2_mm),
             float(solution.d2_rate_mm_s), float(solution.mu_H_deg), float(solution.mu_B_deg))
-    return convert(solution, math)
-
-
-def convert(solution: ScalarSolution, xp: Any = math) -> StateSI:
-    """:func:`state_si` of a :class:`ScalarSolution`, on :mod:`math` or traced (``xp``)."""
     angle = solution.angle_deg
     rate = solution.angle_rate_deg_s
     k = RAD_PER_DEG
@@ -132,7 +122,7 @@ def convert(solution: ScalarSolution, xp: Any = math) -> StateSI:
     positions, velocities = lower_pairs(
         angle[i_a] * k, angle[i_b] * k, angle[i_d] * k, angle[i_n] * k, angle[i_l] * k,
         (rate[i_a] * k, rate[i_b] * k, rate[i_d] * k, rate[i_n] * k, rate[i_l] * k),
-        s_m, solution.s_dot_mm_s * M_PER_MM, xp)
+        s_m, solution.s_dot_mm_s * M_PER_MM)
     return StateSI(
         s_m, positions, velocities, _flat_si(solution.position), _flat_si(solution.velocity),
         _flat_si(solution.acceleration), solution.d2_mm * M_PER_MM,
