@@ -5,7 +5,7 @@ MultiDOFJointTrajectory of the 9 mobile joints and the Float64 input; a MarkerAr
 markers at 10 Hz; a DiagnosticArray of 3 statuses at 1 Hz):
 
 1. CDR serialization per message on the caller's thread, for each type: the recorder's
-   :class:`~gear_kinematics.bag.serialize.ObjectSerializer` (rosbags' serializer, what
+   :class:`~gear_kinematics.wire.serialize.ObjectSerializer` (rosbags' serializer, what
    ``write`` does with a message object), against ``rclpy.serialization.serialize_message``
    (fast, but its length is the rmw's estimate, 4 bytes long for a JointState with an empty
    sequence). Raw CDR given to ``write`` is recorded as it is: no serialization at all.
@@ -43,7 +43,7 @@ from std_msgs.msg import ColorRGBA, Float64
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from gear_kinematics.bag.serialize import ObjectSerializer
+from gear_kinematics.wire.serialize import ObjectSerializer
 from gear_kinematics.bag.writer import Recorder, TopicSpec
 from gear_kinematics.model.topology import MOBILE_JOINTS
 

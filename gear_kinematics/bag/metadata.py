@@ -27,6 +27,7 @@ from mcap.writer import CompressionType
 import yaml
 
 from gear_kinematics.errors import one_line, RecorderError
+from gear_kinematics.wire.si import NS_PER_S
 
 METADATA_VERSION = 9
 ROS_DISTRO = 'jazzy'
@@ -45,7 +46,6 @@ TYPE_HASH_KEY = 'topic_type_hash'
 DURATION_INFINITE_NS = 2**63 - 1
 #: rosbag2's starting time of an empty bag.
 TIME_MAX_NS = 2**63 - 1
-NS_PER_S = 1_000_000_000
 
 _COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
                 'none': CompressionType.NONE}

@@ -11,7 +11,7 @@ in :attr:`Recorder.error` as one line for the node's diagnostics. The bag layout
 Raw CDR given to :meth:`Recorder.write` (bytes, bytearray or memoryview) is recorded unchanged:
 the caller owns its exact length (the node serializes each message once, for publishing and
 recording alike). A message object is serialized by rosbags from the installed ``.msg``
-definitions (:class:`gear_kinematics.bag.serialize.ObjectSerializer`), not by
+definitions (:class:`gear_kinematics.wire.serialize.ObjectSerializer`), not by
 ``rclpy.serialization.serialize_message``, whose Jazzy wheels report the rmw's *estimated* size
 (a JointState with an empty ``effort`` came out 4 bytes too long, which strict readers reject).
 """
@@ -34,9 +34,9 @@ from mcap.writer import Writer
 
 from gear_kinematics.bag import metadata as meta
 from gear_kinematics.bag.metadata import BagFile, BagTopic
-from gear_kinematics.bag.serialize import ObjectSerializer
 from gear_kinematics.errors import one_line, RecorderError
 from gear_kinematics.wire import msgdefs
+from gear_kinematics.wire.serialize import ObjectSerializer
 
 _POLL_S = 0.01  # the writer thread's wake-up period when idle
 _YIELD_EVERY = 8  # messages the writer thread handles before it lets the publishing thread run

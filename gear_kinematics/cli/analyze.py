@@ -9,7 +9,6 @@ import json
 from pathlib import Path
 from typing import Any
 
-from gear_kinematics.bag.metadata import NS_PER_S
 from gear_kinematics.bag.reader import FileRead, READ_STREAMING
 from gear_kinematics.model.topology import JOINT_NAMES
 from gear_kinematics.offline.analyze import Analysis, analyze, read_mode
@@ -22,6 +21,7 @@ from gear_kinematics.offline.recording import (
     TOPIC_LENGTH,
 )
 from gear_kinematics.ros import diagnostics as health
+from gear_kinematics.wire.si import NS_PER_S
 
 
 def _utc(ns: int) -> str:

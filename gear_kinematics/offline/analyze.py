@@ -18,7 +18,6 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from gear_kinematics.bag.metadata import NS_PER_S
 from gear_kinematics.bag.reader import FileRead, READ_INDEXED, READ_STREAMING
 from gear_kinematics.errors import AnalysisError, AssemblyError
 from gear_kinematics.model.geometry import Geometry
@@ -37,7 +36,7 @@ from gear_kinematics.offline.recording import (
     TOPIC_LENGTH,
 )
 from gear_kinematics.ros import diagnostics as health
-from gear_kinematics.wire.si import joint_states_si, M_PER_MM
+from gear_kinematics.wire.si import joint_states_si, M_PER_MM, NS_PER_S
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,7 @@ from typing import Any, cast
 import numpy as np
 import numpy.typing as npt
 
-from gear_kinematics.bag.metadata import MESSAGE_ENCODING, NS_PER_S
+from gear_kinematics.bag.metadata import MESSAGE_ENCODING
 from gear_kinematics.bag.reader import bag_files, FileRead, MessageBatch, read_file, RecordSink
 from gear_kinematics.errors import (
     AnalysisError,
@@ -45,7 +45,7 @@ from gear_kinematics.errors import (
 from gear_kinematics.model.topology import JOINT_NAMES, MOBILE_JOINTS
 from gear_kinematics.wire import msgdefs, topics
 from gear_kinematics.wire.cdr import BulkTemplate, cdr_layout, CdrLayout
-from gear_kinematics.wire.si import M_PER_MM, RAD_PER_DEG
+from gear_kinematics.wire.si import M_PER_MM, NS_PER_S, RAD_PER_DEG
 
 IntArray = npt.NDArray[np.int64]
 

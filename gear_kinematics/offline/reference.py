@@ -20,7 +20,6 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from gear_kinematics.bag.metadata import NS_PER_S
 from gear_kinematics.errors import ReferenceDataError
 from gear_kinematics.model.geometry import Geometry
 from gear_kinematics.model.kinematics import FloatArray
@@ -33,6 +32,7 @@ from gear_kinematics.offline.recording import (
     TOPIC_LENGTH,
     TopicSeries,
 )
+from gear_kinematics.wire.si import NS_PER_S
 
 BoolArray = npt.NDArray[np.bool_]
 

@@ -44,7 +44,7 @@ from gear_kinematics.rig.mock_actuator import (
 from gear_kinematics.rig.monitor import Decoded, Monitor
 from gear_kinematics.ros import diagnostics as health
 from gear_kinematics.wire import topics
-from gear_kinematics.wire.si import M_PER_MM
+from gear_kinematics.wire.si import M_PER_MM, NS_PER_S
 
 NODE_PREFIX = 'gear_kinematics: '
 FAULT = health.FAULT
@@ -57,7 +57,6 @@ PRIME_RESEND_S = 1.0         # a priming sample unanswered this long is sent aga
 ANSWER_PATIENCE_S = 10.0     # after the last sample: give up when no answer came for this long
 STOP_TIMEOUT_S = 60.0        # SIGINT to exit, the recording finished
 STALE_MARGIN_S = 0.5         # after a gap ends, how long its STALE may take to arrive
-_NS_PER_S = 1_000_000_000
 _NS_PER_MS = 1_000_000
 
 
@@ -374,15 +373,15 @@ def _judge(report: RigReport, geometry: Geometry, law: StrokeLaw, options: RigOp
     # Each dropout of the plan as sent: from the last sample before it to the first after it
     # (a dropout at the end of the run has no end, and no STALE is asked of it).
     t_law = [sample.t_law_s for sample in samples]
-    timeout_ns = options.input_timeout_s * _NS_PER_S
+    timeout_ns = options.input_timeout_s * NS_PER_S
     gaps = []
     for a_s, b_s in run.plan.dropouts_s:
         before, after = bisect.bisect_left(t_law, a_s) - 1, bisect.bisect_left(t_law, b_s)
         if 0 <= before and after < len(samples):
             gaps.append((run.sent_ns[before], run.sent_ns[after]))
-    gaps = [(a, b) for a, b in gaps if b - a > timeout_ns + 0.1 * _NS_PER_S]
+    gaps = [(a, b) for a, b in gaps if b - a > timeout_ns + 0.1 * NS_PER_S]
     stale_in = [health.STALE in levels(health.INPUT, a + timeout_ns,
-                                       b + STALE_MARGIN_S * _NS_PER_S) for a, b in gaps]
+                                       b + STALE_MARGIN_S * NS_PER_S) for a, b in gaps]
     checks.append(Check('stale_during_dropouts', all(stale_in),
                         f'{sum(stale_in)} of {len(gaps)} dropouts longer than input_timeout_s '
                         f'showed STALE ({len(run.plan.dropouts_s)} dropouts in all)'))

@@ -1,12 +1,15 @@
-"""The subscribe-mode spin loop: the node's input taken in batches, the rest to an executor.
+"""The node's spin loop: its input taken in batches, everything else to an executor.
 
 rclpy's executors pay, per message, for rebuilding their wait set and a task around each
-callback; at kHz input rates that is most of a process's CPU. :class:`InputLoop` waits on one
-wait set holding the input and the node's other entities, takes every input sample waiting
-itself, and runs the executor only when something else (a timer, a parameter service) is
-ready. Public rclpy calls only: the ``WaitSet``, ``take_message`` and ``get_ready_entities``
-that :func:`rclpy.wait_for_message` uses, a :class:`~rclpy.callback_groups.CallbackGroup`
-subclass, and ``spin_once``.
+callback; at kHz input rates that is most of a process's CPU. While the node has an input
+subscription, :class:`InputLoop` waits on one wait set holding the input and the node's other
+entities, takes every input sample waiting itself, and runs the executor only when something
+else (a timer, a parameter service) is ready; while it has none (generate mode, a managed node
+not active), the executor spins alone. One loop for the plain and the managed node.
+
+rclpy has no public wait set: the loop uses the one :func:`rclpy.wait_for_message` uses
+(``rclpy_implementation.WaitSet``, with ``take_message`` on the subscription's handle). This
+module is the only place that does.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from rclpy.callback_groups import CallbackGroup
 from rclpy.event_handler import EventHandler
 from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy  # see above
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from rclpy.utilities import try_shutdown
@@ -73,24 +76,22 @@ def take_waiting(subscription: Subscription, limit: int) -> list[bytes]:
 
 
 class InputLoop:
-    """The subscribe-mode spin loop: input samples taken in batches, the rest to an executor.
+    """The node's spin loop: input samples taken in batches, the rest to an executor.
 
-    One wait set holds the input subscription and every other subscription, timer, service
-    and client of the node. When it wakes, the loop takes every input sample waiting (rclpy's
-    ``take_message``, as :func:`rclpy.wait_for_message` does) and hands them to
-    the node's ``take_inputs``, which solves them (or the newest); anything else that is
-    ready is run by ``executor.spin_once(timeout_sec=0)``, once per ready entity.
-    This skips the executor's per-message cost (it rebuilds its wait set and a task for every
-    callback) on the per-sample path, and keeps timers and parameter services on the
-    executor.
+    While ``node.input_subscription`` is set, one wait set holds it and every other
+    subscription, timer, service and client of the node. When it wakes, the loop takes every
+    input sample waiting and hands them to the node's ``take_inputs``, which solves them (or
+    the newest); anything else that is ready is run by ``executor.spin_once(timeout_sec=0)``,
+    once per ready entity. This skips the executor's per-message cost (it rebuilds its wait
+    set and a task for every callback) on the per-sample path, and keeps timers and parameter
+    services on the executor. While it is None, the executor spins alone.
 
     Parameters
     ----------
     node : rclpy Node
-        With ``input_subscription`` (in a :class:`TakenByTheLoop` group, so that no executor
-        takes it) and ``take_inputs(batch, entry_ns)``:
-        :class:`~gear_kinematics.ros.node.GearKinematicsNode` made with
-        ``take_input_in_loop=True``.
+        With ``input_subscription`` (None, or in a :class:`TakenByTheLoop` group, so that no
+        executor takes it) and ``take_inputs(batch, entry_ns)``:
+        :class:`~gear_kinematics.ros.node.GearKinematicsNode`.
     executor : rclpy executor
         The node's executor, for everything but the input.
     limit : int
@@ -98,20 +99,17 @@ class InputLoop:
     """
 
     def __init__(self, node: Any, executor: Executor, *, limit: int = 1000) -> None:
-        if node.input_subscription is None:
-            raise ValueError('InputLoop needs a node in subscribe mode')
         self._node = node
         self._limit = limit
         self._executor = executor
-        self._input = node.input_subscription
         self._context = node.context
         self._wait_set: Any = None
         self._capacity: tuple[int, ...] = ()
 
-    def _wait(self, timeout_ns: int) -> tuple[bool, int]:
+    def _wait(self, input_subscription: Subscription, timeout_ns: int) -> tuple[bool, int]:
         """Wait; return whether input is ready and how many other entities are."""
         node = self._node
-        subscriptions = [s for s in node.subscriptions if s is not self._input]
+        subscriptions = [s for s in node.subscriptions if s is not input_subscription]
         timers = list(node.timers)
         services = list(node.services)
         clients = list(node.clients)
@@ -123,7 +121,7 @@ class InputLoop:
             self._capacity = capacity
         wait_set = self._wait_set
         wait_set.clear_entities()
-        input_handle = self._input.handle
+        input_handle = input_subscription.handle
         wait_set.add_subscription(input_handle)
         for subscription in subscriptions:
             wait_set.add_subscription(subscription.handle)
@@ -148,10 +146,14 @@ class InputLoop:
         """Run until ``stop()`` is true or the context is shut down."""
         timeout_ns = int(timeout_s * 1e9)
         while not stop() and self._context.ok():
-            input_ready, others = self._wait(timeout_ns)
+            subscription = self._node.input_subscription
+            if subscription is None:
+                self._executor.spin_once(timeout_sec=timeout_s)
+                continue
+            input_ready, others = self._wait(subscription, timeout_ns)
             if input_ready:
                 entry_ns = time.perf_counter_ns()
-                batch = take_waiting(self._input, self._limit)
+                batch = take_waiting(subscription, self._limit)
                 if batch:
                     self._node.take_inputs(batch, entry_ns)
             for _ in range(others):
@@ -164,11 +166,10 @@ def run_until_signal(make_node: Callable[[], Any], logger_name: str,
     """Init rclpy, make the node, spin it until SIGINT or SIGTERM; the process exit code.
 
     The signals only set a flag: the loop finishes the sample in hand, so no publish ever
-    meets a context that a signal has already shut down. A node whose input subscription is
-    ``node.input_subscription`` is spun by :class:`InputLoop`, any other by the executor.
-    A node that cannot start (:class:`GearKinematicsError`, a bad parameter) is one fatal
-    log line and exit code 2. ``finish(node)`` (default ``node.close()``) runs before the node
-    is destroyed: it finishes a recording still open.
+    meets a context that a signal has already shut down. The node is spun by
+    :class:`InputLoop`. A node that cannot start (:class:`GearKinematicsError`, a bad
+    parameter) is one fatal log line and exit code 2. ``finish(node)`` (default
+    ``node.close()``) runs before the node is destroyed: it finishes a recording still open.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
@@ -183,11 +184,7 @@ def run_until_signal(make_node: Callable[[], Any], logger_name: str,
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        if node.input_subscription is not None:
-            InputLoop(node, executor, limit=INPUT_DEPTH).spin(stop.is_set)
-        else:
-            while not stop.is_set():
-                executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+        InputLoop(node, executor, limit=INPUT_DEPTH).spin(stop.is_set)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -1,11 +1,18 @@
 """The live node: `ros2 run gear_kinematics node` (or `python -m gear_kinematics.ros.node`).
 
-It takes the actuator length (subscribe mode) or generates the stroke (generate mode), solves
-the linkage once per sample and publishes joint states, the Cartesian kinematics of every
-mobile joint, markers and diagnostics in SI, each message serialized once (wire/encode.py),
-published raw and recorded as the same bytes (ros/sinks.py). In subscribe mode the input
-loop (ros/input_loop.py) takes every sample waiting; past :data:`MAX_BATCH_SOLVED` only the
-newest is solved, so input faster than the node never builds a lag (Input overrun says so).
+It takes the actuator length (subscribe mode) or generates the stroke (generate mode), and
+for each sample (:meth:`GearKinematicsNode._update`):
+
+1. solves the linkage once (:func:`~gear_kinematics.model.kinematics.solve_scalar`) and
+   converts that state to SI (:func:`~gear_kinematics.wire.si.state_si`);
+2. encodes joint_states and mechanism/joints from it (the templates of wire/encode.py),
+   publishes those bytes raw and records the same bytes (ros/sinks.py);
+3. hands the same state to the markers (10 Hz), the live view and the status line, and the
+   levels to the diagnostics (ros/updater.py's Updater).
+
+In subscribe mode the input loop (ros/input_loop.py) takes every sample waiting; past
+:data:`MAX_BATCH_SOLVED` only the newest is solved, so input faster than the node never builds
+a lag (Input overrun says so).
 """
 
 from __future__ import annotations
@@ -35,27 +42,23 @@ from gear_kinematics.errors import (
 )
 from gear_kinematics.model.actuator import ActuatorSample, RateEstimator, StrokeLaw
 from gear_kinematics.model.config import default_config_path, load_geometry
-from gear_kinematics.model.kinematics import d2_mm, solve_scalar
+from gear_kinematics.model.kinematics import d2_mm, ScalarSolution, solve_scalar
 from gear_kinematics.model.topology import MOBILE_JOINTS
 from gear_kinematics.ros import diagnostics as health
 from gear_kinematics.ros import endpoints, parameters, qos
-from gear_kinematics.ros.input_loop import run_until_signal, take_waiting, TakenByTheLoop
+from gear_kinematics.ros.input_loop import run_until_signal, TakenByTheLoop
 from gear_kinematics.ros.markers import MechanismMarkers
 from gear_kinematics.ros.sinks import ServedTopic, Sinks
-from gear_kinematics.ros.updater import TopicStatus
+from gear_kinematics.ros.updater import TopicStatus, Updater
 from gear_kinematics.wire import msgdefs, topics
-from gear_kinematics.wire.encode import (
+from gear_kinematics.wire.decode import read_input
+from gear_kinematics.wire.encode import float64_cdr, JointStateTemplate, JointTrajectoryTemplate
+from gear_kinematics.wire.serialize import (
     diagnostic_array_cdr,
     DiagnosticStatusData,
-    float64_cdr,
-    JointStateTemplate,
-    JointTrajectoryTemplate,
-    split_stamp,
     string_cdr,
 )
-from gear_kinematics.wire.joint_state_input import read_input
-from gear_kinematics.wire.sample import sample_program, SampleResult
-from gear_kinematics.wire.si import JOINT_NAMES, M_PER_MM, state_si, StateSI
+from gear_kinematics.wire.si import JOINT_NAMES, M_PER_MM, state_si
 
 NODE_NAME = 'gear_kinematics'
 HARDWARE_ID = 'landing_gear_retraction_linkage'
@@ -72,18 +75,20 @@ STALE_CHECK_PERIOD_S = 0.05
 #: a stall it rides out without skipping; the smaller, the smaller the lag under overload.
 MAX_BATCH_SOLVED = 32
 
-#: The last sample (s_mm, its result, the position before it): a tuple, made every sample.
-_Latest = tuple[float, SampleResult, 'str | None']
+#: The last sample (s_mm, its solution, the position before it): a tuple, made every sample.
+_Latest = tuple[float, ScalarSolution, 'str | None']
 
 
 class GearKinematicsNode(Node):
     """Mechanism-state publisher for a landing-gear retraction linkage.
 
+    Subscribe mode's input is taken by :class:`~gear_kinematics.ros.input_loop.InputLoop`
+    (:func:`main` spins the node with it), which hands it to :meth:`take_inputs`.
+
     Parameters
     ----------
-    take_input_in_loop : bool
-        Subscribe mode: leave the input subscription to :class:`InputLoop` (what
-        :func:`main` does) instead of to an executor's callbacks.
+    managed : bool
+        Leave configure and activate to the lifecycle (the managed node).
     **kwargs
         Passed to :class:`rclpy.node.Node`.
 
@@ -95,11 +100,9 @@ class GearKinematicsNode(Node):
         If a parameter given at start is of the wrong type or out of its declared range.
     """
 
-    def __init__(self, *, take_input_in_loop: bool = False, managed: bool = False,
-                 **kwargs: Any) -> None:
+    def __init__(self, *, managed: bool = False, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._managed = managed
-        self._take_input_in_loop = take_input_in_loop
         self.add_on_set_parameters_callback(parameters.validate)
         self.add_pre_set_parameters_callback(parameters.coerce)
         parameters.declare(self, fixed=not managed)
@@ -114,6 +117,8 @@ class GearKinematicsNode(Node):
         self._publishers_made: list[Publisher] = []
         self._qos_events = endpoints.QosEvents()
         self._topic_status: TopicStatus | None = None
+        self._diagnostics = Updater(self.get_name(), HARDWARE_ID, self._publish_diagnostics,
+                                    refresh=self._build_sample_statuses)
         if not managed:
             self.configure_gear()
             self.activate_gear(self.get_parameter('record_path').value)
@@ -174,13 +179,12 @@ class GearKinematicsNode(Node):
     def _reset_state(self) -> None:
         self._last_marker_ns: int | None = None
         self._gear_position: str | None = None
-        self._statuses: dict[str, health.Status] = {}
-        self._published_levels: dict[str, int] = {}
+        self._diagnostics.clear()
         self._latest: _Latest | None = None
         self._last_input_ns: int | None = None
         self._last_s_mm = self.geometry.s0_mm
         self._window = health.InputWindow(qos.INPUT_DEPTH)
-        self._statuses[endpoints.QOS] = self._qos_events.status()
+        self._diagnostics.put(self._qos_events.status())
 
     def activate_gear(self, record_path: str) -> None:
         """Start the law or the input, and record to ``record_path`` if set (on_activate).
@@ -200,9 +204,9 @@ class GearKinematicsNode(Node):
             self._input_qos = qos.fresh(qos.input_qos())
             self.input_subscription = self._endpoint(
                 lambda qos_profile, options, events: self.create_subscription(
-                    msg_type, topic, self._on_input_message, qos_profile, raw=True,
-                    callback_group=TakenByTheLoop() if self._take_input_in_loop else None,
-                    qos_overriding_options=options, event_callbacks=events),
+                    msg_type, topic, _taken_by_the_loop, qos_profile, raw=True,
+                    callback_group=TakenByTheLoop(), qos_overriding_options=options,
+                    event_callbacks=events),
                 topic, self._input_qos, endpoints.SUBSCRIPTION)
             self._input_topic = self.input_subscription.topic_name
             self._topic_status = TopicStatus(
@@ -210,8 +214,8 @@ class GearKinematicsNode(Node):
                 self._delay_bounds if self.input_type == INPUT_JOINT_STATE else None,
                 self.now_ns())
             # diagnostic_updater announces a task added as OK 'Node starting up'
-            self._statuses[self._topic_status.name] = health.Status(
-                self._topic_status.name, health.OK, 'Node starting up', ())
+            self._diagnostics.put(health.Status(
+                self._topic_status.name, health.OK, 'Node starting up', ()))
             self._set_status(health.stale_input_status(self.geometry, None,
                                                        self.input_timeout_s))
             self._set_status(self._window.status(reset=False))
@@ -224,7 +228,7 @@ class GearKinematicsNode(Node):
             live_at=None if port is None else (self.get_parameter('foxglove_host').value, port))
         console = self._sinks.console
         if console is not None:  # the statuses raised before it opened
-            for status in self._statuses.values():
+            for status in self._diagnostics.statuses.values():
                 console.set_status(status)
         recorder_status = self._sinks.open_recorder(
             record_path, self.served_topics(), geometry_bytes=self.geometry_bytes,
@@ -282,10 +286,9 @@ class GearKinematicsNode(Node):
     # Parameters -------------------------------------------------------------------------
 
     def _make_templates(self) -> None:
-        """The per-sample messages' layouts for ``frame_id``, and the program that fills them."""
+        """The per-sample messages' templates, which hold ``frame_id``."""
         self._joint_states = JointStateTemplate(JOINT_NAMES, self.frame_id)
         self._joints = JointTrajectoryTemplate(MOBILE_JOINTS, self.frame_id)
-        self._solve = sample_program(self.geometry, self._joint_states, self._joints)
 
     def _float(self, name: str) -> float:
         return float(self.get_parameter(name).value)
@@ -294,7 +297,7 @@ class GearKinematicsNode(Node):
         for param in params:
             if param.name == 'frame_id':
                 self.frame_id = param.value
-                self._make_templates()   # the layouts hold the frame
+                self._make_templates()
                 self._markers.frame_id = self.frame_id
                 if self._sinks.live is not None:
                     self._sinks.live.frame_id = self.frame_id
@@ -320,16 +323,6 @@ class GearKinematicsNode(Node):
         self._pub_input.publish(data)
         self._update(now_ns, sample)
         self._sinks.record(self._input_topic, data, now_ns)
-
-    def _on_input_message(self, data: bytes) -> None:
-        """Subscribe mode under an executor: this sample and every other one waiting."""
-        entry_ns = time.perf_counter_ns()
-        batch = [data]
-        subscription = self.input_subscription
-        if subscription is not None:
-            batch += take_waiting(subscription, qos.INPUT_DEPTH - 1)
-        if self.configured and self.input_subscription is not None:
-            self.take_inputs(batch, entry_ns)
 
     def now_ns(self) -> int:
         """The node's clock, ns: the system clock unless use_sim_time (then /clock)."""
@@ -357,7 +350,7 @@ class GearKinematicsNode(Node):
         window.received += len(batch)
         topic_status = self._topic_status
         if topic_status is not None:
-            topic_status.frequency.count += len(batch)
+            topic_status.tick(len(batch))
         behind = len(batch) > MAX_BATCH_SOLVED
         if behind:  # skipped samples are recorded all the same: bad or late input is data too
             for data in batch[:-1]:
@@ -374,7 +367,7 @@ class GearKinematicsNode(Node):
             done_ns = time.perf_counter_ns()
             window.took(done_ns - entry_ns)
             entry_ns = done_ns
-        if behind and self._published_levels.get(health.OVERRUN) != health.WARN:
+        if behind and self._diagnostics.published_level(health.OVERRUN) != health.WARN:
             self._set_status(window.status(reset=False))  # now, not at the next tick
 
     def _take_one(self, data: bytes, now_ns: int, log_ns: int) -> None:
@@ -385,8 +378,8 @@ class GearKinematicsNode(Node):
             return
         s_m, s_dot_m_s = got.s_m, got.s_dot_m_s
         topic_status = self._topic_status
-        if topic_status is not None and topic_status.stamps is not None:
-            topic_status.stamps.tick(got.stamp_ns, now_ns)
+        if topic_status is not None:
+            topic_status.stamp(got.stamp_ns, now_ns)
         stamp_ns = got.stamp_ns or now_ns  # no stamp (0): the outputs get the receipt time
         if not math.isfinite(s_m) or s_m <= 0.0:
             self._reject(f'actuator length {s_m!r} m is not a positive finite number')
@@ -417,7 +410,7 @@ class GearKinematicsNode(Node):
     def _current_input_level(self) -> int | None:
         if self._latest is not None:
             return health.input_level(self._limits, self._latest[0])
-        current = self._statuses.get(health.INPUT)
+        current = self._diagnostics.statuses.get(health.INPUT)
         return None if current is None else current.level
 
     # The update -------------------------------------------------------------------------
@@ -432,21 +425,24 @@ class GearKinematicsNode(Node):
         """
         stamp = now_ns if stamp_ns is None else stamp_ns
         log_ns = now_ns if log_ns is None else log_ns
+        s_mm = sample.s_mm
         try:
-            solved = self._solve(*split_stamp(stamp), sample.s_mm,
-                                 sample.s_dot_mm_s, sample.s_ddot_mm_s2)
+            solution = solve_scalar(self.geometry, s_mm, sample.s_dot_mm_s,
+                                    sample.s_ddot_mm_s2)
         except AssemblyError as exc:
             self.estimator.reset()  # an impossible length must not steer the rate estimate
             self._build_sample_statuses()
             if exc.loop is Loop.DYAD:  # ABC closes, the dyad is at or past a dead centre
-                d2 = float(d2_mm(self.geometry, sample.s_mm))
+                d2 = float(d2_mm(self.geometry, s_mm))
                 self._set_status(health.dyad_status(self.geometry, d2, None))
-            self._reject(f'actuator length {sample.s_mm * M_PER_MM!r} m rejected: '
-                         f'{exc.reason}')
+            self._reject(f'actuator length {s_mm * M_PER_MM!r} m rejected: {exc.reason}')
             return False
-        joint_states = self._joint_states.message()
+        state = state_si(solution)
+        joint_states = self._joint_states.encode(stamp, state.joint_position,
+                                                 state.joint_velocity)
+        joints = self._joints.encode(stamp, state.position_xy_m, state.velocity_xy_m_s,
+                                     state.acceleration_xy_m_s2)
         self._pub_joint_states.publish(joint_states)
-        joints = self._joints.message()
         self._pub_joints.publish(joints)
         sinks = self._sinks
         recorder = sinks.recorder
@@ -461,35 +457,30 @@ class GearKinematicsNode(Node):
         if last_marker is None or now_ns - last_marker >= _MARKER_PERIOD_NS \
                 or now_ns < last_marker:
             self._last_marker_ns = now_ns
-            markers = self._markers.encode(stamp, self._state_at(sample))
+            markers = self._markers.encode(stamp, state)
             self._pub_markers.publish(markers)
-            self._sinks.record(self._pub_markers.topic_name, markers, now_ns)
-        s_mm = sample.s_mm
+            sinks.record(self._pub_markers.topic_name, markers, now_ns)
         self._last_s_mm = s_mm
         # Levels only, per sample; the statuses' text is built when they are published.
         lim = self._limits
         previous = self._gear_position
-        d2, mu_h = solved.d2_mm, solved.mu_H_deg
-        self._latest = (s_mm, solved, previous)
+        d2, mu_h = solution.d2_mm, solution.mu_H_deg
+        self._latest = (s_mm, solution, previous)
         position = health.gear_position(self.geometry, s_mm, previous)
         if position != previous:
             self._publish_gear_position(position)
-        levels = self._published_levels
-        if (levels.get(health.INPUT) != health.input_level(lim, s_mm)
-                or levels.get(health.DYAD) != health.dyad_level(lim, d2, mu_h)
-                or levels.get(health.TRANSMISSION_B) != health.transmission_b_level(
-                    lim, solved.mu_B_deg)):
-            self._publish_diagnostics()
+        published = self._diagnostics.published_level
+        dyad_level = health.dyad_level(lim, d2, mu_h)
+        if (published(health.INPUT) != health.input_level(lim, s_mm)
+                or published(health.DYAD) != dyad_level
+                or published(health.TRANSMISSION_B) != health.transmission_b_level(
+                    lim, solution.mu_B_deg)):
+            self._diagnostics.publish()
         if live is not None:
-            live.update(lambda: self._state_at(sample), health.dyad_level(lim, d2, mu_h),
-                        now_ns, stamp)
+            live.update(state, dyad_level, now_ns, stamp)
         if sinks.console is not None:
             sinks.console.sample(s_mm, d2, mu_h, self._gear_position)
         return True
-
-    def _state_at(self, sample: ActuatorSample) -> StateSI:
-        """The whole state of a solved sample (what the per-sample program wrote, same bits)."""
-        return state_si(solve_scalar(self.geometry, *sample))   # s_mm and its two rates
 
     def _publish_gear_position(self, position: str) -> None:
         """Publish gear/position on change (latched, so late joiners get the last one)."""
@@ -507,15 +498,13 @@ class GearKinematicsNode(Node):
             return
         self._latest = None
         g = self.geometry
-        s_mm, solved, previous_position = latest
-        self._statuses[health.INPUT] = health.input_status(
-            g, s_mm, previous_position=previous_position)
-        self._statuses[health.DYAD] = health.dyad_status(g, solved.d2_mm, solved.mu_H_deg)
-        self._statuses[health.TRANSMISSION_B] = health.transmission_b_status(
-            g, solved.mu_B_deg)
+        s_mm, solution, previous_position = latest
+        put = self._diagnostics.put
+        put(health.input_status(g, s_mm, previous_position=previous_position))
+        put(health.dyad_status(g, solution.d2_mm, solution.mu_H_deg))
+        put(health.transmission_b_status(g, solution.mu_B_deg))
 
     def _set_status(self, status: health.Status) -> None:
-        self._statuses[status.name] = status
         console = self._sinks.console
         if console is not None:
             console.set_status(status)
@@ -523,32 +512,24 @@ class GearKinematicsNode(Node):
             position = dict(status.values)[health.GEAR_POSITION_KEY]
             if position != self._gear_position:
                 self._publish_gear_position(position)
-        if self._published_levels.get(status.name) != status.level:
-            self._publish_diagnostics()
+        self._diagnostics.set(status)
 
-    def _publish_diagnostics(self) -> None:
-        self._build_sample_statuses()
+    def _publish_diagnostics(self, statuses: list[DiagnosticStatusData]) -> None:
         now_ns = self.now_ns()
-        prefix = self.get_name()
-        array = []
-        for status in self._statuses.values():
-            array.append(DiagnosticStatusData(status.level, f'{prefix}: {status.name}',
-                                              status.message, HARDWARE_ID, status.values))
-            self._published_levels[status.name] = status.level
-        if array:
-            data = diagnostic_array_cdr(now_ns, array)
-            self._pub_diagnostics.publish(data)
-            self._sinks.record(self._pub_diagnostics.topic_name, data, now_ns)
+        data = diagnostic_array_cdr(now_ns, statuses)
+        self._pub_diagnostics.publish(data)
+        self._sinks.record(self._pub_diagnostics.topic_name, data, now_ns)
 
     def _on_diagnostic_tick(self) -> None:
+        put = self._diagnostics.put
         recorder_status = self._sinks.recorder_status()
         if recorder_status is not None:
-            self._statuses[health.RECORDER] = recorder_status
+            put(recorder_status)
         if self.input_subscription is not None:
-            self._statuses[health.OVERRUN] = self._window.status(reset=True)
+            put(self._window.status(reset=True))
         if self._topic_status is not None:  # once per period: each run shifts its window
-            self._statuses[self._topic_status.name] = self._topic_status.run(self.now_ns())
-        self._publish_diagnostics()
+            put(self._topic_status.run(self.now_ns()))
+        self._diagnostics.publish()
 
     def callback_path_median_us(self) -> float | None:
         """Median over the diagnostic windows so far of each one's callback-path median, us."""
@@ -578,8 +559,8 @@ class GearKinematicsNode(Node):
 
     def parameter_values(self) -> dict[str, Any]:
         """Every parameter's value, by name (recorded as the bag's custom_data)."""
-        return {name: self.get_parameter(name).value
-                for name in sorted(self._parameters)}  # rclpy's declared parameters
+        names = self.list_parameters([], 0).names   # depth 0: every declared parameter
+        return {name: self.get_parameter(name).value for name in sorted(names)}
 
     def close(self) -> None:
         """Finish the recording, if any (summary, indexes, metadata.yaml); stop the views."""
@@ -590,10 +571,13 @@ class GearKinematicsNode(Node):
         self._sinks.close()
 
 
+def _taken_by_the_loop(data: bytes) -> None:
+    """The input subscription's callback, never run: its group keeps executors away."""
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT or SIGTERM; returns the process exit code (2: cannot start)."""
-    return run_until_signal(lambda: GearKinematicsNode(take_input_in_loop=True), NODE_NAME,
-                            args)
+    return run_until_signal(GearKinematicsNode, NODE_NAME, args)
 
 
 if __name__ == '__main__':

@@ -1,4 +1,4 @@
-"""Topic statistics in the diagnostic_updater forms: FrequencyStatus and TimeStampStatus.
+"""The node's diagnostics in diagnostic_updater's forms: its Updater and its topic statistics.
 
 A port of ``diagnostic_updater`` (ros/diagnostics, branch ros2-jazzy, 4.0.0):
 ``_update_functions.py`` and ``include/diagnostic_updater/update_functions.hpp`` for the two
@@ -14,12 +14,13 @@ included), so there is one clock, and the tests need no ROS. ``tick`` is a count
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 import math
 from typing import NamedTuple
 
 from gear_kinematics.ros.diagnostics import ERROR, OK, Status, WARN
+from gear_kinematics.wire.serialize import DiagnosticStatusData
 
 # The keys, exactly as diagnostic_updater writes them (the trailing colons are theirs).
 EVENTS_IN_WINDOW = 'Events in window'
@@ -309,13 +310,12 @@ class TopicStatus:
         self.frequency = FrequencyStatus(frequency, now_ns)
         self.stamps = TimeStampStatus(delay) if delay is not None else None
 
-    def tick(self) -> None:
-        """Count one unstamped message."""
-        self.frequency.count += 1
+    def tick(self, count: int = 1) -> None:
+        """Count ``count`` messages received."""
+        self.frequency.count += count
 
-    def tick_stamped(self, stamp_ns: int, now_ns: int) -> float | None:
-        """Count one stamped message; returns its delay in s (None for a zero stamp)."""
-        self.frequency.count += 1
+    def stamp(self, stamp_ns: int, now_ns: int) -> float | None:
+        """Judge one message's stamp; its delay in s (None for a zero stamp or unstamped)."""
         if self.stamps is None:
             return None
         return self.stamps.tick(stamp_ns, now_ns)
@@ -328,3 +328,65 @@ class TopicStatus:
         level, message = merge_summaries(parts)
         return Status(self.name, level, message,
                       tuple(kv for part in parts for kv in part.values))
+
+
+class Updater:
+    """The node's diagnostics, as diagnostic_updater's ``Updater`` publishes them.
+
+    It holds the latest :class:`~gear_kinematics.ros.diagnostics.Status` of every task, in
+    the order they were first set, and publishes them all as one array: at every period
+    (:meth:`publish`, from the node's timer) and at once when a status changes level
+    (diagnostic_updater's ``force_update``), so a fault is on /diagnostics when it happens.
+
+    Parameters
+    ----------
+    prefix : str
+        The node's name: each status is published as ``<prefix>: <name>``.
+    hardware_id : str
+        The ``hardware_id`` of every status.
+    publish : callable
+        ``publish(statuses)`` publishes one array of :class:`DiagnosticStatusData`.
+    refresh : callable
+        Called before each publication, to bring statuses built lazily up to date.
+    """
+
+    def __init__(self, prefix: str, hardware_id: str,
+                 publish: Callable[[list[DiagnosticStatusData]], None],
+                 refresh: Callable[[], None]) -> None:
+        self._prefix = prefix
+        self._hardware_id = hardware_id
+        self._publish = publish
+        self._refresh = refresh
+        self.statuses: dict[str, Status] = {}
+        self._published: dict[str, int] = {}
+
+    def clear(self) -> None:
+        """Forget every status (a new activation)."""
+        self.statuses.clear()
+        self._published.clear()
+
+    def put(self, status: Status) -> None:
+        """Hold ``status`` for the next publication."""
+        self.statuses[status.name] = status
+
+    def set(self, status: Status) -> None:
+        """Hold ``status``, and publish now if its level is not the one last published."""
+        self.statuses[status.name] = status
+        if self._published.get(status.name) != status.level:
+            self.publish()
+
+    def published_level(self, name: str) -> int | None:
+        """The level of ``name`` last published (None: never)."""
+        return self._published.get(name)
+
+    def publish(self) -> None:
+        """Publish every status held now."""
+        self._refresh()
+        array = []
+        for status in self.statuses.values():
+            array.append(DiagnosticStatusData(status.level, f'{self._prefix}: {status.name}',
+                                              status.message, self._hardware_id,
+                                              status.values))
+            self._published[status.name] = status.level
+        if array:
+            self._publish(array)

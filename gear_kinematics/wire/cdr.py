@@ -1,4 +1,10 @@
-"""CDR layouts: where each field of a little-endian CDR payload is, and bulk reads by template.
+"""CDR: the encapsulation header, the Fast DDS padding, and where each field of a payload is.
+
+The node's payloads are little-endian plain CDR (XCDR1) behind the 4-byte encapsulation header
+:data:`CDR_LE`, as rmw_fastrtps and rosbag2 write them, zero-padded to a multiple of 4 bytes
+(:func:`dds_padded`): Fast DDS pads every payload so on its way to another process, so a raw
+subscriber gets it padded and rosbag2 records it so. Readers (rosbags, mcap_ros2, rclpy) take up
+to 3 such bytes. Alignment counts from the first byte after the header.
 
 Decoding many payloads of one fixed-layout type (a JointState of seven joints, say) needs no
 per-message decoder: :func:`cdr_layout` walks the first payload once and records the offset of
@@ -29,12 +35,19 @@ PRIMITIVE_DTYPES: Mapping[str, str] = {
     'bool': '<u1', 'byte': '<u1', 'char': '<u1', 'int8': '<i1', 'uint8': '<u1',
     'int16': '<i2', 'uint16': '<u2', 'int32': '<i4', 'uint32': '<u4', 'int64': '<i8',
     'uint64': '<u8', 'float32': '<f4', 'float64': '<f8'}
-#: The encapsulation header's first two bytes of little-endian plain CDR (CDR_LE).
-CDR_LE = b'\x00\x01'
+#: Encapsulation header: plain CDR, little endian, no options.
+CDR_LE = b'\x00\x01\x00\x00'
 #: Length of the encapsulation header that starts every payload.
 HEADER_BYTES = 4
+#: The representation identifier, the header's first two bytes: what says "little-endian CDR".
+CDR_LE_ID = CDR_LE[:2]
 
 _U32 = struct.Struct('<I')
+
+
+def dds_padded(data: bytes | bytearray | memoryview) -> bytes:
+    """``data`` zero-padded to a multiple of 4 bytes: a payload as Fast DDS sends it."""
+    return bytes(data) + bytes(-len(data) % 4)
 
 
 @dataclass(frozen=True)
@@ -80,7 +93,7 @@ def cdr_layout(fielddefs: Mapping[str, Any], type_name: str, data: bytes) -> Cdr
     type_name : str
         ``pkg/msg/Type`` of the payload.
     data : bytes
-        The payload, starting with its 4-byte encapsulation header (CDR_LE only).
+        The payload, starting with its 4-byte encapsulation header (little-endian only).
 
     Raises
     ------
@@ -88,7 +101,7 @@ def cdr_layout(fielddefs: Mapping[str, Any], type_name: str, data: bytes) -> Cdr
         If the payload is not little-endian CDR, is cut short, or uses a type or field kind
         this walker does not lay out (the caller decodes it generically instead).
     """
-    if len(data) < HEADER_BYTES or data[:2] != CDR_LE:
+    if len(data) < HEADER_BYTES or data[:2] != CDR_LE_ID:
         raise IrregularPayloadError('not little-endian CDR')
     fields: dict[tuple[Any, ...], tuple[int, str, int]] = {}
     strings: dict[tuple[Any, ...], str] = {}

@@ -1,4 +1,7 @@
-"""The actuator sample inside a raw sensor_msgs/JointState (stamped input), read from its CDR.
+"""The input sample: a std_msgs/Float64 length, or the actuator in a sensor_msgs/JointState.
+
+Per sample, so by hand: rosbags' ``deserialize_cdr`` of a JointState builds the whole message
+(``bench/bench_wire.py``), where this reads the few numbers the node needs.
 
 A sensor driver or ros2_control's joint_state_broadcaster publishes the actuator as one joint
 of a JointState: ``name`` holds ``actuator_ab``, ``position`` its length in m and, when the
@@ -21,17 +24,18 @@ from typing import NamedTuple
 
 from gear_kinematics.errors import InputMessageError
 from gear_kinematics.model.topology import JOINT_NAMES
-from gear_kinematics.wire.encode import float64_value
+from gear_kinematics.wire.cdr import CDR_LE_ID, HEADER_BYTES
+from gear_kinematics.wire.si import NS_PER_S
 
 #: The joint that carries the actuator length (the prismatic pair AB of joint_states).
 ACTUATOR_JOINT = JOINT_NAMES[0]
 TYPE_NAME = 'sensor_msgs/msg/JointState'
 
-_CDR_LE = b'\x00\x01'
-_BODY = 4                     # the encapsulation header
+_BODY = HEADER_BYTES
 _U32 = struct.Struct('<I')
 _STAMP = struct.Struct('<iI')
 _F64 = struct.Struct('<d')
+_F64_BE = struct.Struct('>d')
 
 
 class StampedLength(NamedTuple):
@@ -79,12 +83,12 @@ def read_actuator(data: bytes, joint: bytes = ACTUATOR_JOINT.encode()) -> Stampe
         If the payload is not little-endian CDR, is cut short, does not name the joint, or
         its position (or non-empty velocity) does not have one value per name.
     """
-    if data[:2] != _CDR_LE:
+    if data[:2] != CDR_LE_ID:
         raise InputMessageError(f'JointState input is not little-endian CDR '
                                 f'(encapsulation {bytes(data[:2]).hex() or "missing"})')
     try:
         sec, nanosec = _STAMP.unpack_from(data, _BODY)
-        if nanosec >= 1_000_000_000:   # builtin_interfaces/Time: nanosec in [0, 1e9)
+        if nanosec >= NS_PER_S:   # builtin_interfaces/Time: nanosec in [0, 1e9)
             raise InputMessageError(f'JointState input has a stamp of {nanosec} nanosec '
                                     '(not below 1e9)')
         offset = _BODY + 8
@@ -127,7 +131,20 @@ def read_actuator(data: bytes, joint: bytes = ACTUATOR_JOINT.encode()) -> Stampe
                                         f'is {s_dot_m_s!r} m/s')
     except struct.error:
         raise InputMessageError(f'JointState input is cut short ({len(data)} bytes)') from None
-    return StampedLength(sec * 1_000_000_000 + nanosec, s_m, s_dot_m_s)
+    return StampedLength(sec * NS_PER_S + nanosec, s_m, s_dot_m_s)
+
+
+def float64_value(data: bytes | bytearray | memoryview) -> float:
+    """The ``data`` of a std_msgs/msg/Float64 in CDR of either endianness.
+
+    Raises
+    ------
+    ValueError
+        If ``data`` is too short or has no CDR encapsulation header.
+    """
+    if len(data) < 12 or data[0] != 0 or data[1] > 1:
+        raise ValueError(f'not a CDR std_msgs/Float64: {bytes(data[:16])!r}')
+    return float((_F64 if data[1] else _F64_BE).unpack_from(data, _BODY)[0])
 
 
 def read_input(data: bytes, *, joint_state: bool) -> StampedLength:

@@ -1,4 +1,9 @@
-"""CDR of message objects, by rosbags' serializer: the recorder's path for callers without bytes.
+"""CDR of message objects, by rosbags' serializer: every message that is not per-sample.
+
+The recorder serializes here for callers without bytes, and the node its messages off the
+per-sample path (strings, diagnostics, markers), padded by :func:`~gear_kinematics.wire.cdr.
+dds_padded` (:func:`publishable`). Only the per-sample messages have templates of their own
+(:mod:`gear_kinematics.wire.encode`).
 
 rosbags' serializer reads fields by attribute, so most rclpy messages (or any objects with the
 same attributes) pass as they are. A type is copied into rosbags' dataclass only when a field
@@ -12,17 +17,20 @@ empty sequence).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 import dataclasses
+import functools
 import operator
-from typing import Any, TYPE_CHECKING
+from typing import Any, NamedTuple, TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 from rosbags.interfaces import Nodetype
 
-from gear_kinematics.wire.cdr import PRIMITIVE_DTYPES
+from gear_kinematics.wire import msgdefs
+from gear_kinematics.wire.cdr import dds_padded, PRIMITIVE_DTYPES
 from gear_kinematics.wire.msgdefs import installed_typestore
+from gear_kinematics.wire.si import split_stamp
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
@@ -90,6 +98,16 @@ class ObjectSerializer:
             message = adapt(message)
         return bytes(self._store.serialize_cdr(message, type_name))
 
+    @property
+    def fielddefs(self) -> Any:
+        """The rosbags field definitions of the store's types (the layout walker reads them)."""
+        return self._store.fielddefs
+
+    @property
+    def types(self) -> Any:
+        """The rosbags message classes of the store, by ``pkg/msg/Type``."""
+        return self._store.types
+
     def adapter(self, type_name: str) -> Callable[[Any], Any] | None:
         """The converter of ``type_name``'s objects, or None if they serialize as they are."""
         if type_name in self._adapters:
@@ -133,3 +151,60 @@ class ObjectSerializer:
         if inner is None:
             return None
         return lambda items: [inner(x) for x in items]
+
+
+# --- the node's messages off the per-sample path ------------------------------------------
+
+class DiagnosticStatusData(NamedTuple):
+    """The fields of one diagnostic_msgs/DiagnosticStatus (``level``: 0 OK ... 3 STALE)."""
+
+    level: int
+    name: str
+    message: str
+    hardware_id: str
+    values: tuple[tuple[str, str], ...]
+
+
+@functools.cache
+def node_serializer() -> ObjectSerializer:
+    """The serializer of the node's messages (built once): the per-sample ones' templates too."""
+    return ObjectSerializer([msgdefs.STRING, msgdefs.DIAGNOSTIC_ARRAY, msgdefs.MARKER_ARRAY,
+                             msgdefs.JOINT_STATE, msgdefs.MULTI_DOF_JOINT_TRAJECTORY])
+
+
+def publishable(message: Any, type_name: str) -> bytes:
+    """The CDR of ``message`` as the node publishes and records it: padded (Fast DDS's rule)."""
+    return dds_padded(node_serializer().serialize(message, type_name))
+
+
+def message_types() -> Any:
+    """The rosbags message classes of :func:`node_serializer`'s types, by ``pkg/msg/Type``."""
+    return node_serializer().types
+
+
+def string_cdr(text: str) -> bytes:
+    """std_msgs/msg/String."""
+    return publishable(message_types()[msgdefs.STRING](data=text), msgdefs.STRING)
+
+
+def diagnostic_array_cdr(stamp_ns: int, statuses: Sequence[DiagnosticStatusData],
+                         frame_id: str = '') -> bytes:
+    """diagnostic_msgs/msg/DiagnosticArray stamped ``stamp_ns`` (ns)."""
+    types = message_types()
+    key_value = types['diagnostic_msgs/msg/KeyValue']
+    status = types['diagnostic_msgs/msg/DiagnosticStatus']
+    array = types[msgdefs.DIAGNOSTIC_ARRAY](
+        header=header(frame_id, stamp_ns),
+        status=[status(level=s.level, name=s.name, message=s.message,
+                       hardware_id=s.hardware_id,
+                       values=[key_value(key=k, value=v) for k, v in s.values])
+                for s in statuses])
+    return publishable(array, msgdefs.DIAGNOSTIC_ARRAY)
+
+
+def header(frame_id: str, stamp_ns: int) -> Any:
+    """A std_msgs/Header (rosbags' class) in ``frame_id``, stamped ``stamp_ns`` (ns)."""
+    types = message_types()
+    sec, nanosec = split_stamp(stamp_ns)
+    return types['std_msgs/msg/Header'](
+        stamp=types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec), frame_id=frame_id)

@@ -1,4 +1,4 @@
-"""The one place where the library's mm and degrees become ROS's SI units (REP 103).
+"""The one place where the library's mm, degrees and ns become ROS's SI units (REP 103).
 
 Also defines the seven lower pairs the node reports in sensor_msgs/JointState. Plain floats
 and :mod:`math` on the node's per-sample path (:func:`state_si`); no ROS import, so the
@@ -15,13 +15,20 @@ from gear_kinematics.model.topology import ANGLES, JOINT_NAMES, MOBILE_JOINTS, S
 
 M_PER_MM = 1e-3
 RAD_PER_DEG = math.pi / 180.0
+NS_PER_S = 1_000_000_000
 
-__all__ = ['JOINT_NAMES', 'M_PER_MM', 'RAD_PER_DEG', 'StateSI', 'lower_pairs', 'state_si']
+__all__ = ['JOINT_NAMES', 'M_PER_MM', 'NS_PER_S', 'RAD_PER_DEG', 'StateSI', 'lower_pairs',
+           'split_stamp', 'state_si']
 
 # Rows of the solver's joint arrays in MOBILE_JOINTS order (B, D, E, F, H, I, J, K, L).
 _ROWS = tuple(STORAGE_ORDER.index(name) for name in MOBILE_JOINTS)
 # The five Table 2 directions the lower pairs are built from, in the solver's angle order.
 _PICKS = tuple(ANGLES.index(name) for name in ('alpha', 'beta', 'delta', 'nu', 'lambda'))
+
+
+def split_stamp(stamp_ns: int) -> tuple[int, int]:
+    """(sec, nanosec) of builtin_interfaces/Time for a time in ns (floor, as rclpy's Time)."""
+    return divmod(stamp_ns, NS_PER_S)
 
 
 def _pairs(flat: list[float]) -> list[list[float]]:

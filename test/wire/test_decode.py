@@ -1,4 +1,4 @@
-"""Reading the actuator sample from raw JointState CDR (gear_kinematics.wire.joint_state_input).
+"""Reading the actuator sample from raw JointState CDR (gear_kinematics.wire.decode).
 
 The payloads come from two independent serializers: the rmw's (rclpy.serialization, what a
 raw subscription delivers, padding bytes uninitialised and a few trailing bytes over) and
@@ -17,7 +17,7 @@ from rosbags.typesys import get_typestore, Stores
 from sensor_msgs.msg import JointState
 
 from gear_kinematics.errors import InputMessageError
-from gear_kinematics.wire.joint_state_input import ACTUATOR_JOINT, read_actuator
+from gear_kinematics.wire.decode import ACTUATOR_JOINT, read_actuator
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 JS = TYPESTORE.types['sensor_msgs/msg/JointState']
