@@ -44,7 +44,6 @@ bench: setup
 	$(PY) bench/bench_node.py --rounds 3
 	$(PY) bench/bench_node.py --capacity
 	$(PY) bench/bench_node.py --hot 2000
-	$(PY) bench/bench_baseline.py
 	$(PY) bench/bench_recorder.py
 	$(PY) bench/bench_analyze.py
 	$(PY) bench/bench_tolerance.py
