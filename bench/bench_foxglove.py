@@ -184,7 +184,7 @@ def per_sample_cost(view: LiveView, payloads: Payloads, rate_hz: float) -> list[
             view.publish('/mechanism/markers', payloads.markers, log_ns)
         if i % 100 == 0:
             view.publish('/diagnostics', payloads.diagnostics, log_ns)
-        view.update(lambda s=state: s, 1, log_ns)   # the node passes how to get the state
+        view.update(state, 1, log_ns)   # the node hands over the state it solved
         costs.append((time.perf_counter_ns() - start) * 1e-3)
     return costs
 

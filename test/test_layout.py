@@ -5,8 +5,10 @@ that crosses a tier is caught too. The tiers, lowest first::
 
     model -> wire -> bag -> ros -> offline -> rig -> cli
 
-(bag below ros because the node records; offline above ros because it reads the statuses'
-names and levels from ros/diagnostics.py, which imports no rclpy).
+(presentation.py, the colours and sizes of the markers and the live view, just above model:
+it reads the topology and the geometry alone; bag below ros because the node records;
+offline above ros because it reads the statuses' names and levels from ros/diagnostics.py,
+which imports no rclpy).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import sys
 import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / 'gear_kinematics'
-TIERS = ('errors', 'model', 'wire', 'bag', 'ros', 'offline', 'rig', 'cli')
+TIERS = ('errors', 'model', 'presentation', 'wire', 'bag', 'ros', 'offline', 'rig', 'cli')
 MODULES = sorted(PACKAGE.rglob('*.py'))
 MAX_LINES = 600
 

@@ -17,10 +17,10 @@ import time
 from typing import NamedTuple
 
 from gear_kinematics.model.geometry import Geometry
+from gear_kinematics.presentation import LEVEL_NAMES as LEVEL_NAMES  # indexed by the level
 from gear_kinematics.wire.si import M_PER_MM, RAD_PER_DEG
 
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
-LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', STALE: 'STALE'}
 
 DYAD = 'Guiding dyad'
 INPUT = 'Actuator input'

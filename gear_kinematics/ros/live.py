@@ -6,7 +6,8 @@ It serves, to any number of Foxglove clients:
   very bytes the node publishes and records (:meth:`LiveView.publish`);
 - ``/mechanism/scene`` (``foxglove.SceneUpdate``): one entity per link of
   :data:`~gear_kinematics.model.topology.LINKS` (a line coloured by its group, the guiding
-  dyad by its diagnostic level) and one per joint (a sphere and its label), in ``frame_id``;
+  dyad by its diagnostic level) and one per joint (a sphere and its label), in ``frame_id``,
+  drawn as :mod:`gear_kinematics.presentation` says (as are the RViz markers);
 - ``/mechanism/transforms`` (``foxglove.FrameTransforms``): a frame ``<frame_id>/<P>`` at
   every mobile joint P, child of ``frame_id``, so the 3D panel has the frame tree;
 - ``/mechanism/dyad`` (JSON): mu_H, the gamma_min band and the dead-centre margins as plain
@@ -51,10 +52,23 @@ from foxglove.websocket import Capability, ChannelView, Client, ServerListener, 
 
 from gear_kinematics.errors import LiveViewError
 from gear_kinematics.model.geometry import Geometry
-from gear_kinematics.model.topology import FIXED_JOINTS, LinkGroup, LINKS, MOBILE_JOINTS
+from gear_kinematics.model.topology import LINKS, MOBILE_JOINTS
+from gear_kinematics.presentation import (
+    DYAD_LEVEL_COLORS,
+    FIXED_JOINT_COLOR,
+    fixed_joints_m,
+    GROUP_COLORS,
+    JOINT_DIAMETER_M,
+    LABEL_COLOR,
+    LABEL_FONT_PX,
+    LABEL_Z_M,
+    level_name,
+    LINK_WIDTH_M,
+    MOBILE_JOINT_COLOR,
+    RGBA,
+)
 from gear_kinematics.wire import msgdefs
-from gear_kinematics.wire.encode import split_stamp
-from gear_kinematics.wire.si import M_PER_MM, StateSI
+from gear_kinematics.wire.si import M_PER_MM, split_stamp, StateSI
 
 SCENE_TOPIC = '/mechanism/scene'
 TRANSFORMS_TOPIC = '/mechanism/transforms'
@@ -73,26 +87,6 @@ TIME_PERIOD_S = 0.01
 BACKLOG_MESSAGES = 1024
 #: The subprotocol foxglove-sdk 0.30 accepts; clients must offer it.
 SUBPROTOCOL = 'foxglove.sdk.v1'
-
-# Diagnostic levels (diagnostic_msgs/DiagnosticStatus): OK, WARN, ERROR, STALE.
-_LEVEL_NAMES = ('OK', 'WARN', 'ERROR', 'STALE')
-
-LINK_THICKNESS_M = 0.012
-JOINT_DIAMETER_M = 0.03
-LABEL_HEIGHT_M = 0.03
-LABEL_FONT_PX = 14.0
-
-GROUP_COLORS: dict[LinkGroup, tuple[float, float, float, float]] = {
-    'actuator': (0.95, 0.55, 0.10, 1.0),
-    'block': (0.20, 0.45, 0.95, 1.0),
-    'dyad': (0.20, 0.80, 0.30, 1.0),
-}
-#: The dyad's colour by diagnostic level: OK keeps the group colour.
-DYAD_LEVEL_COLORS = (GROUP_COLORS['dyad'], (1.0, 0.75, 0.0, 1.0), (0.90, 0.10, 0.10, 1.0),
-                     (0.55, 0.55, 0.55, 1.0))
-FIXED_JOINT_COLOR = (0.35, 0.35, 0.35, 1.0)
-MOBILE_JOINT_COLOR = (0.95, 0.95, 0.95, 1.0)
-LABEL_COLOR = (1.0, 1.0, 1.0, 1.0)
 
 _DYAD_SCHEMA = {
     'title': 'gear_kinematics.DyadState',
@@ -218,7 +212,7 @@ class _Subscriptions(ServerListener):
         return fresh
 
 
-def _color(rgba: tuple[float, float, float, float]) -> Color:
+def _color(rgba: RGBA) -> Color:
     return Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
 
 
@@ -252,11 +246,6 @@ class _SceneStyles:
         self.identity = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
 
 
-def level_name(level: int) -> str:
-    """'OK', 'WARN', 'ERROR' or 'STALE' for a diagnostic level."""
-    return _LEVEL_NAMES[level] if 0 <= level < len(_LEVEL_NAMES) else str(level)
-
-
 class LiveView:
     """The embedded Foxglove WebSocket server of the node.
 
@@ -287,9 +276,7 @@ class LiveView:
                  geometry: Geometry, log: Callable[[int, str], None] | None = None) -> None:
         self.frame_id = frame_id
         self._geometry = geometry
-        self._fixed_m = {name: (xy[0] * M_PER_MM, xy[1] * M_PER_MM) for name, xy in
-                         zip(FIXED_JOINTS, (geometry.A_mm, geometry.C_mm, geometry.G_mm),
-                             strict=True)}
+        self._fixed_m = fixed_joints_m(geometry)
         self._context = foxglove.Context()
         self._channels: dict[str, foxglove.Channel] = {}
         self._latched: dict[str, tuple[bytes, int] | None] = {}
@@ -354,14 +341,14 @@ class LiveView:
         if channel.has_sinks():
             channel.log(payload, log_time=log_time_ns)
 
-    def update(self, state: Callable[[], StateSI], dyad_level: int, log_time_ns: int,
+    def update(self, state: StateSI, dyad_level: int, log_time_ns: int,
                stamp_ns: int | None = None) -> None:
         """Serve the mechanism at one sample: the dyad numbers, and the scene at 10 Hz.
 
         Parameters
         ----------
-        state : callable
-            Returns the solved sample in SI units; called only when something is due.
+        state : StateSI
+            The solved sample in SI units.
         dyad_level : int
             The guiding dyad's diagnostic level (0 OK, 1 WARN, 2 ERROR, 3 STALE).
         log_time_ns : int
@@ -374,12 +361,10 @@ class LiveView:
             return
         stamp = log_time_ns if stamp_ns is None else stamp_ns
         self._tick(log_time_ns)
-        solved: StateSI | None = None     # state() once at most, and only for a client
         if _due(self._last_dyad_ns, log_time_ns, DYAD_PERIOD_S):
             self._last_dyad_ns = log_time_ns
             if self._dyad.has_sinks():
-                solved = state()
-                self._dyad.log(self._dyad_numbers(solved, dyad_level, stamp),
+                self._dyad.log(self._dyad_numbers(state, dyad_level, stamp),
                                log_time=log_time_ns)
         if not (_due(self._last_scene_ns, log_time_ns, SCENE_PERIOD_S)
                 or dyad_level != self._last_dyad_level):
@@ -388,7 +373,7 @@ class LiveView:
         self._last_dyad_level = dyad_level
         if not (self._scene.has_sinks() or self._transforms.has_sinks()):
             return
-        positions = self._positions_m(state() if solved is None else solved)
+        positions = self._positions_m(state)
         if self._scene.has_sinks():
             self._scene.log(self.scene(positions, dyad_level, stamp), log_time=log_time_ns)
         if self._transforms.has_sinks():
@@ -463,7 +448,7 @@ class LiveView:
                 timestamp=stamp, frame_id=frame, id=f'link/{link.a}{link.b}', frame_locked=True,
                 metadata=style.dyad_metadata[level] if dyad else style.group_metadata[link.group],
                 lines=[LinePrimitive(
-                    type=LinePrimitiveLineType.LineList, thickness=LINK_THICKNESS_M,
+                    type=LinePrimitiveLineType.LineList, thickness=LINK_WIDTH_M,
                     points=[Point3(x=xa, y=ya, z=0.0), Point3(x=xb, y=yb, z=0.0)],
                     color=style.dyad_colors[level] if dyad else style.group_colors[link.group])]))
         for name, (x, y) in positions_m.items():
@@ -476,7 +461,7 @@ class LiveView:
                     size=style.joint_size,
                     color=style.fixed_color if fixed else style.mobile_color)],
                 texts=[TextPrimitive(
-                    pose=Pose(position=Vector3(x=x, y=y, z=LABEL_HEIGHT_M),
+                    pose=Pose(position=Vector3(x=x, y=y, z=LABEL_Z_M),
                               orientation=style.identity),
                     billboard=True, font_size=LABEL_FONT_PX, scale_invariant=True,
                     color=style.label_color, text=name)]))

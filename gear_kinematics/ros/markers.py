@@ -4,55 +4,36 @@ Three kinds in one visualization_msgs/MarkerArray, their ids and namespaces fixe
 ``links`` (id 0, a LINE_LIST of every link of :data:`~gear_kinematics.model.topology.LINKS`,
 each vertex coloured by its link's group), ``joints`` (id 1, a SPHERE_LIST of
 :data:`~gear_kinematics.model.topology.ALL_JOINTS`) and ``labels`` (ids 2 on, one
-TEXT_VIEW_FACING per joint). The layout is built once per frame_id by
-:class:`~gear_kinematics.wire.encode.MarkerArrayTemplate`; an update patches the stamps and
-the coordinates. No rclpy here: the node publishes the bytes.
+TEXT_VIEW_FACING per joint). Colours and sizes are those of :mod:`gear_kinematics.presentation`.
+
+The message is rosbags' objects, built once per frame_id; an update sets the stamp and the
+mobile joints' coordinates in them and serializes (:func:`~gear_kinematics.wire.serialize.
+publishable`). No rclpy here: the node publishes the bytes.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
+import numpy as np
+
 from gear_kinematics.model.geometry import Geometry
-from gear_kinematics.model.topology import (
-    ALL_JOINTS,
-    FIXED_JOINTS,
-    LinkGroup,
-    LINKS,
-    MOBILE_JOINTS,
+from gear_kinematics.model.topology import ALL_JOINTS, LINKS, MOBILE_JOINTS
+from gear_kinematics.presentation import (
+    fixed_joints_m,
+    GROUP_COLORS,
+    JOINT_DIAMETER_M,
+    LABEL_COLOR,
+    LABEL_HEIGHT_M,
+    LABEL_Z_M,
+    LINK_WIDTH_M,
+    MARKER_JOINT_COLOR,
+    MARKER_LINK_COLOR,
+    RGBA,
 )
-from gear_kinematics.wire.encode import MarkerArrayTemplate, MarkerSpec
-from gear_kinematics.wire.si import M_PER_MM, StateSI
-
-RGBA = tuple[float, float, float, float]
-
-LINE_LIST, SPHERE_LIST, TEXT_VIEW_FACING = 5, 7, 9   # visualization_msgs/Marker types
-
-#: Colour of each link group.
-GROUP_COLORS: dict[LinkGroup, RGBA] = {
-    'actuator': (0.95, 0.55, 0.10, 1.0),
-    'block': (0.20, 0.40, 0.90, 1.0),
-    'dyad': (0.20, 0.80, 0.30, 1.0),
-}
-LINK_COLOR: RGBA = (0.2, 0.4, 0.9, 1.0)       # the marker's own colour (used without vertex ones)
-JOINT_COLOR: RGBA = (0.9, 0.5, 0.1, 1.0)
-LABEL_COLOR: RGBA = (1.0, 1.0, 1.0, 1.0)
-LINK_WIDTH_M = 0.01
-JOINT_DIAMETER_M = 0.03
-LABEL_HEIGHT_M = 0.05
-LABEL_Z_M = 0.03
-
-
-def marker_specs() -> list[MarkerSpec]:
-    """The fixed part of every marker, in id order."""
-    link_colors = tuple(GROUP_COLORS[link.group] for link in LINKS for _ in (link.a, link.b))
-    specs = [
-        MarkerSpec('links', 0, LINE_LIST, (LINK_WIDTH_M, 0.0, 0.0), LINK_COLOR,
-                   points=2 * len(LINKS), colors=link_colors),
-        MarkerSpec('joints', 1, SPHERE_LIST, (JOINT_DIAMETER_M,) * 3, JOINT_COLOR,
-                   points=len(ALL_JOINTS)),
-    ]
-    specs += [MarkerSpec('labels', 2 + i, TEXT_VIEW_FACING, (0.0, 0.0, LABEL_HEIGHT_M),
-                         LABEL_COLOR, text=name) for i, name in enumerate(ALL_JOINTS)]
-    return specs
+from gear_kinematics.wire.msgdefs import MARKER_ARRAY
+from gear_kinematics.wire.serialize import header, message_types, publishable
+from gear_kinematics.wire.si import split_stamp, StateSI
 
 
 class MechanismMarkers:
@@ -67,30 +48,74 @@ class MechanismMarkers:
     """
 
     def __init__(self, geometry: Geometry, frame_id: str) -> None:
-        self._fixed_m = {name: (xy[0] * M_PER_MM, xy[1] * M_PER_MM) for name, xy in
-                         zip(FIXED_JOINTS, (geometry.A_mm, geometry.C_mm, geometry.G_mm),
-                             strict=True)}
-        self._specs = marker_specs()
-        self._template = MarkerArrayTemplate(self._specs, frame_id)
-        self._keep: list[None] = [None] * len(ALL_JOINTS)
+        self._fixed_m = fixed_joints_m(geometry)
+        self.frame_id = frame_id
 
     @property
     def frame_id(self) -> str:
         """The frame of every marker."""
-        return self._template.frame_id
+        return self._frame_id
 
     @frame_id.setter
     def frame_id(self, frame_id: str) -> None:
-        self._template = MarkerArrayTemplate(self._specs, frame_id)
+        self._frame_id = frame_id
+        self._build(frame_id)
+
+    def _build(self, frame_id: str) -> None:
+        types = message_types()
+        point, color = types['geometry_msgs/msg/Point'], types['std_msgs/msg/ColorRGBA']
+        marker_type = types['visualization_msgs/msg/Marker']
+        # One Point per joint, shared by the links' vertices and the joints' spheres (both in
+        # the plane), and one per label (above it): an update sets each mobile joint's twice.
+        joints = {name: point(x=0.0, y=0.0, z=0.0) for name in ALL_JOINTS}
+        labels = {name: point(x=0.0, y=0.0, z=LABEL_Z_M) for name in ALL_JOINTS}
+        for name, (x, y) in self._fixed_m.items():
+            joints[name].x = labels[name].x = x
+            joints[name].y = labels[name].y = y
+        # Every marker's header is this one, so the stamp is set once per update.
+        self._header = header(frame_id, 0)
+        # The texture and the mesh are unused: left empty, their header unstamped.
+        texture = types['sensor_msgs/msg/CompressedImage'](
+            header=header('', 0), format='', data=np.empty(0, np.uint8))
+        mesh = types['visualization_msgs/msg/MeshFile'](filename='', data=np.empty(0, np.uint8))
+
+        def marker(ns: str, id_: int, kind: int, scale: tuple[float, float, float],
+                   rgba: RGBA, *, position: Any = None, points: list[Any] | None = None,
+                   colors: list[Any] | None = None, text: str = '') -> Any:
+            return marker_type(
+                header=self._header, ns=ns, id=id_, type=kind, action=marker_type.ADD,
+                pose=types['geometry_msgs/msg/Pose'](
+                    position=point(x=0.0, y=0.0, z=0.0) if position is None else position,
+                    orientation=types['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0,
+                                                                      w=1.0)),
+                scale=types['geometry_msgs/msg/Vector3'](x=scale[0], y=scale[1], z=scale[2]),
+                color=color(*rgba),
+                lifetime=types['builtin_interfaces/msg/Duration'](sec=0, nanosec=0),  # forever
+                frame_locked=False, points=points or [], colors=colors or [],
+                texture_resource='', texture=texture, uv_coordinates=[], text=text,
+                mesh_resource='', mesh_file=mesh, mesh_use_embedded_materials=False)
+
+        ends = [name for link in LINKS for name in (link.a, link.b)]
+        markers = [
+            marker('links', 0, marker_type.LINE_LIST, (LINK_WIDTH_M, 0.0, 0.0),
+                   MARKER_LINK_COLOR, points=[joints[name] for name in ends],
+                   colors=[color(*GROUP_COLORS[link.group]) for link in LINKS
+                           for _ in (link.a, link.b)]),
+            marker('joints', 1, marker_type.SPHERE_LIST, (JOINT_DIAMETER_M,) * 3,
+                   MARKER_JOINT_COLOR, points=[joints[name] for name in ALL_JOINTS]),
+        ]
+        markers += [marker('labels', 2 + i, marker_type.TEXT_VIEW_FACING,
+                           (0.0, 0.0, LABEL_HEIGHT_M), LABEL_COLOR, position=labels[name],
+                           text=name) for i, name in enumerate(ALL_JOINTS)]
+        self._message = types[MARKER_ARRAY](markers=markers)
+        self._mobile = [(joints[name], labels[name]) for name in MOBILE_JOINTS]
 
     def encode(self, stamp_ns: int, state: StateSI) -> bytes:
         """The CDR of the markers at one solved sample, stamped ``stamp_ns`` (ns)."""
-        where = dict(self._fixed_m)
+        stamp = self._header.stamp
+        stamp.sec, stamp.nanosec = split_stamp(stamp_ns)
         xy = state.position_xy_m
-        for i, name in enumerate(MOBILE_JOINTS):
-            where[name] = (xy[2 * i], xy[2 * i + 1])
-        lines = [c for link in LINKS for name in (link.a, link.b) for c in (*where[name], 0.0)]
-        spheres = [c for name in ALL_JOINTS for c in (*where[name], 0.0)]
-        labels = [(*where[name], LABEL_Z_M) for name in ALL_JOINTS]
-        return self._template.encode(stamp_ns, [lines, spheres, *self._keep],
-                                     [None, None, *labels])
+        for i, (joint, label) in enumerate(self._mobile):
+            joint.x = label.x = xy[2 * i]
+            joint.y = label.y = xy[2 * i + 1]
+        return publishable(self._message, MARKER_ARRAY)

@@ -33,10 +33,9 @@ from sensor_msgs.msg import JointState
 import gear_kinematics as gk
 from gear_kinematics.errors import LiveViewError
 from gear_kinematics.model.topology import ALL_JOINTS, FIXED_JOINTS, LINKS, MOBILE_JOINTS
+from gear_kinematics.presentation import DYAD_LEVEL_COLORS, GROUP_COLORS
 from gear_kinematics.ros.live import (
-    DYAD_LEVEL_COLORS,
     DYAD_TOPIC,
-    GROUP_COLORS,
     LiveTopic,
     LiveView,
     SCENE_TOPIC,
@@ -177,7 +176,7 @@ class Feeder:
         data = _joint_states_cdr(state, self.stamp_ns)
         self.sent[self.stamp_ns] = (s_mm, data)
         self.view.publish('/joint_states', data, self.stamp_ns)
-        self.view.update(lambda: state, self.dyad_level, self.stamp_ns)
+        self.view.update(state, self.dyad_level, self.stamp_ns)
 
     def _run(self) -> None:
         while not self._stop.wait(self.period_s):
