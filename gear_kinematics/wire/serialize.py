@@ -98,6 +98,10 @@ class ObjectSerializer:
             message = adapt(message)
         return bytes(self._store.serialize_cdr(message, type_name))
 
+    def serialize_native(self, message: Any, type_name: str) -> bytes:
+        """The CDR of ``message``, an instance of rosbags' own class (:attr:`types`)."""
+        return bytes(self._store.serialize_cdr(message, type_name))
+
     @property
     def fielddefs(self) -> Any:
         """The rosbags field definitions of the store's types (the layout walker reads them)."""
@@ -173,8 +177,8 @@ def node_serializer() -> ObjectSerializer:
 
 
 def publishable(message: Any, type_name: str) -> bytes:
-    """The CDR of ``message`` as the node publishes and records it: padded (Fast DDS's rule)."""
-    return dds_padded(node_serializer().serialize(message, type_name))
+    """The CDR of ``message`` (rosbags' class) as the node publishes and records it: padded."""
+    return dds_padded(node_serializer().serialize_native(message, type_name))
 
 
 def message_types() -> Any:

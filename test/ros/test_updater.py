@@ -12,7 +12,7 @@ import math
 import pytest
 
 from gear_kinematics.ros import updater as u
-from gear_kinematics.ros.diagnostics import ERROR, OK, WARN
+from gear_kinematics.ros.diagnostics import ERROR, OK, Status, WARN
 
 S = 1_000_000_000  # ns per s
 
@@ -208,7 +208,8 @@ def test_topic_status_composite_name_and_keys():
                           u.DelayBounds(), now_ns=0)
     assert topic.name == 'left_gear/actuator/joint_state topic status'
     assert u.topic_status_name('/actuator/length') == 'actuator/length topic status'
-    topic.tick_stamped(stamp_ns=S // 2, now_ns=S // 2 + 1_000_000)
+    topic.tick()
+    assert topic.stamp(stamp_ns=S // 2, now_ns=S // 2 + 1_000_000) == pytest.approx(0.001)
     status = topic.run(S)
     keys = [k for k, _ in status.values]
     assert keys[:4] == ['Events in window', 'Events since startup', 'Duration of window (s)',
@@ -219,3 +220,31 @@ def test_topic_status_composite_name_and_keys():
     headerless = u.TopicStatus('/actuator/length', u.FrequencyBounds(min_hz=1.0), None, 0)
     headerless.tick()
     assert 'Latest timestamp delay:' not in dict(headerless.run(S).values)
+
+
+def test_updater_publishes_on_period_and_on_level_change():
+    """diagnostic_updater's Updater: all statuses each period, at once on a level change only.
+
+    A status set at the level last published waits for the period; one whose level differs
+    is published with every other status held (force_update). Each is named '<node>: <task>'.
+    """
+    arrays = []
+    refreshed = []
+    updater = u.Updater('gear_kinematics', 'hw', arrays.append,
+                        refresh=lambda: refreshed.append(True))
+    a = Status('A', OK, 'fine', (('k', 'v'),))
+    updater.put(a)
+    assert arrays == [] and updater.published_level('A') is None
+    updater.set(Status('B', WARN, 'low', ()))           # a new level: published now
+    assert [[(s.level, s.name, s.hardware_id) for s in array] for array in arrays] == [
+        [(OK, 'gear_kinematics: A', 'hw'), (WARN, 'gear_kinematics: B', 'hw')]]
+    assert arrays[0][0].values == (('k', 'v'),) and len(refreshed) == 1
+    updater.set(Status('B', WARN, 'lower', ()))         # same level: waits for the period
+    assert len(arrays) == 1
+    updater.publish()                                     # the period
+    assert len(arrays) == 2 and arrays[1][1].message == 'lower'
+    updater.set(Status('A', ERROR, 'broken', ()))
+    assert len(arrays) == 3 and updater.published_level('A') == ERROR
+    updater.clear()
+    updater.publish()
+    assert len(arrays) == 3   # nothing held, nothing published
