@@ -22,6 +22,8 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- The geometry file's strict YAML 1.2 loader (model/config.py). -->
+  <exec_depend>python3-ruamel.yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
   <!-- The bag reader decompresses MCAP chunks itself (pip's mcap installs both too). -->

@@ -64,10 +64,11 @@ def test_imports_go_down_the_tiers(path):
 
 @pytest.mark.parametrize('path', MODULES, ids=_where)
 def test_each_dependency_has_one_home(path):
-    """Each of rclpy, mcap and matplotlib is imported in its own tier only.
+    """Each of rclpy, mcap, matplotlib and ruamel.yaml is imported in its own tier only.
 
-    rclpy only in ros/ and rig/, mcap only in bag/, matplotlib only in figures.py, and the
-    model on numpy, yaml and the standard library alone; ament_index_python, ROS's standard
+    rclpy only in ros/ and rig/, mcap only in bag/, matplotlib only in figures.py, ruamel.yaml
+    (the geometry file's parser) only in model/config.py, and the model on numpy, yaml, that
+    parser and the standard library alone; ament_index_python, ROS's standard
     lookup of an installed package's share directory (no ROS runtime), is imported lazily
     by model/config.py to find the installed geometry file, and only when the source tree's
     is not there.
@@ -81,8 +82,10 @@ def test_each_dependency_has_one_home(path):
         assert tier == 'bag', where
     if 'matplotlib' in third_party:
         assert where == 'offline/figures.py', where
+    if 'ruamel' in third_party:
+        assert where == 'model/config.py', where
     if tier == 'model':
-        packaged = {'ament_index_python'} if where == 'model/config.py' else set()
+        packaged = {'ament_index_python', 'ruamel'} if where == 'model/config.py' else set()
         assert third_party <= {'numpy', 'yaml'} | packaged, (where, third_party)
 
 

@@ -3,6 +3,12 @@
 Every error is a :class:`ConfigError` with one line that names the file, the key and the
 value, or the station at which the mechanism stops assembling. The optional ``tolerances``
 section (msg_configs/landing_gear_tolerances.yaml) is validated with the rest.
+
+The file is YAML 1.2 (ruamel.yaml's safe, pure-Python loader), read strictly: a key given
+twice in one mapping is an error naming both lines, ``1e308`` is a number, and a number
+that overflows to inf (``1e400``) is refused with its key; YAML 1.1's spellings are no
+longer special (``yes`` is a string, ``010`` is ten). :func:`config_from_text` is the one
+parser of geometry files, for files on disk and those attached to recordings alike.
 """
 
 from __future__ import annotations
@@ -14,7 +20,9 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
-import yaml
+from ruamel.yaml import YAML
+from ruamel.yaml.error import YAMLError
+from ruamel.yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 from gear_kinematics.errors import ConfigError
 from gear_kinematics.model.geometry import BRANCH_SIGN, Geometry
@@ -67,7 +75,11 @@ class Config(NamedTuple):
 def _number(where: str, value: Any, *, positive: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(f'{where}: expected a number, got {value!r}')
-    number = float(value)
+    try:
+        number = float(value)
+    except OverflowError:                           # an int beyond the float range
+        raise ConfigError(f'{where}: expected a finite number, got an integer beyond the '
+                          'float range (overflows to inf)') from None
     if not math.isfinite(number):
         raise ConfigError(f'{where}: expected a finite number, got {value!r}')
     if positive and number <= 0.0:
@@ -209,7 +221,7 @@ def _geometry_from_mapping(data: Any) -> Geometry:
     for joint in ('B', 'H'):
         side = sec['assembly'].get(joint, Geometry.__dataclass_fields__[f'branch_{joint}']
                                    .default)
-        if side not in BRANCH_SIGN:
+        if not isinstance(side, str) or side not in BRANCH_SIGN:
             raise ConfigError(f'assembly.{joint}: expected left or right, got {side!r}')
         branches[f'branch_{joint}'] = side
     tolerances = {key: _number(f'indication.{key}', value, positive=key != 'hysteresis_mm')
@@ -291,13 +303,108 @@ def load_config(path: str | os.PathLike[str] | None = None, *,
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f'{file}: cannot read: {exc}') from None
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
+        return config_from_text(text)
+    except ConfigError as exc:
+        raise ConfigError(f'{file}: {exc}') from None
+
+
+def config_from_text(text: str) -> Config:
+    """Parse and validate the text of a geometry file (YAML 1.2, one document).
+
+    Raises
+    ------
+    ConfigError
+        With one line naming the key (or the line of malformed YAML) and what is wrong; the
+        caller prefixes where the text came from.
+    """
+    return config_from_mapping(_parse_yaml(text))
+
+
+_FLOAT_RANGE_TAGS = ('tag:yaml.org,2002:int', 'tag:yaml.org,2002:float')
+_MERGE_TAG = 'tag:yaml.org,2002:merge'                # a << key: it has no value of its own
+
+
+def _parse_yaml(text: str) -> Any:
+    """One YAML 1.2 document as plain Python data, or ConfigError (one line, no file)."""
+    yaml = YAML(typ='safe', pure=True)
+    yaml.composer.warn_double_anchors = False   # a stderr warning: refused below as one line
+    try:
+        node = yaml.compose(text)
+        if node is None:                            # empty, or only comments
+            return None
+        # Checked on the node tree, before the mapping is built: there each key still has
+        # its line, and a number its text.
+        _NodeCheck(yaml.constructor).check(node, '')
+        return yaml.constructor.construct_document(node)
+    except YAMLError as exc:
         mark = getattr(exc, 'problem_mark', None)
         where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
         problem = getattr(exc, 'problem', None) or str(exc).splitlines()[0]
-        raise ConfigError(f'{file}: malformed YAML{where}: {problem}') from None
-    try:
-        return config_from_mapping(data)
-    except ConfigError as exc:
-        raise ConfigError(f'{file}: {exc}') from None
+        raise ConfigError(f'malformed YAML{where}: {" ".join(problem.split())}') from None
+    except ValueError as exc:                       # a scalar of its type out of range
+        raise ConfigError(f'malformed YAML: {" ".join(str(exc).split())}') from None
+
+
+class _NodeCheck:
+    """The strict checks of a composed document, each error naming where it is.
+
+    A key given twice in one mapping, an anchor defined twice (YAML 1.2 allows it: the file
+    is then read differently by different readers) and a number that overflows to inf.
+    """
+
+    def __init__(self, constructor: Any) -> None:
+        self.constructor = constructor
+        self.seen: set[int] = set()
+        self.anchors: dict[str, Node] = {}
+
+    def check(self, node: Node, where: str) -> None:
+        if id(node) in self.seen:                   # an alias: checked where it was anchored
+            return
+        self.seen.add(id(node))
+        if node.anchor is not None:
+            if node.anchor in self.anchors:
+                raise ConfigError(f'duplicate anchor {node.anchor!r} at '
+                                  f'{_position(node, self.anchors[node.anchor])}')
+            self.anchors[node.anchor] = node
+        if isinstance(node, MappingNode):
+            self._mapping(node, where)
+        elif isinstance(node, SequenceNode):
+            for index, item in enumerate(node.value):
+                self.check(item, f'{where}[{index}]')
+        elif isinstance(node, ScalarNode) and node.tag in _FLOAT_RANGE_TAGS and where:
+            try:
+                overflows = math.isinf(float(self.constructor.construct_object(node)))
+            except (OverflowError, ValueError):     # an int too large for a float or for str
+                overflows = True
+            if overflows and 'inf' not in node.value.lower():   # not an explicit .inf
+                raise ConfigError(f'{where}: expected a finite number, got '
+                                  f'{_shown(node.value)} (overflows to inf)')
+
+    def _mapping(self, node: MappingNode, where: str) -> None:
+        first: dict[Any, Node] = {}
+        for key_node, value_node in node.value:
+            if not isinstance(key_node, ScalarNode):    # left to the schema to refuse
+                self.check(value_node, where)
+                continue
+            # The key as the mapping will hold it: 1 and 0x1, or dyad and 'dyad', are one.
+            key = ('<<' if key_node.tag == _MERGE_TAG
+                   else self.constructor.construct_object(key_node))
+            path = f'{where}.{key}' if where else str(key)
+            if key in first:
+                raise ConfigError(f'duplicate key {path!r} at {_position(key_node, first[key])}')
+            first[key] = key_node
+            self.check(value_node, path)
+
+
+def _position(again: Node, first: Node) -> str:
+    """``line 12 (first at line 5)``, with columns when both are on one line."""
+    if again.start_mark.line == first.start_mark.line:
+        return (f'line {again.start_mark.line + 1}, column {again.start_mark.column + 1} '
+                f'(first at line {first.start_mark.line + 1}, column '
+                f'{first.start_mark.column + 1})')
+    return f'line {again.start_mark.line + 1} (first at line {first.start_mark.line + 1})'
+
+
+def _shown(text: str, limit: int = 32) -> str:
+    """A number's text for a message, cut short when it runs to hundreds of digits."""
+    return text if len(text) <= limit else f'{text[:limit - 8]}... ({len(text)} characters)'

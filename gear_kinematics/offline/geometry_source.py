@@ -13,11 +13,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 import os
 
-import yaml
-
 from gear_kinematics.bag.provenance import read_provenance, sha256_hex
 from gear_kinematics.errors import ConfigError
-from gear_kinematics.model.config import config_from_mapping, default_config_path, load_geometry
+from gear_kinematics.model.config import config_from_text, default_config_path, load_geometry
 from gear_kinematics.model.geometry import Geometry
 
 ATTACHED = 'attached'
@@ -84,8 +82,8 @@ def choose_geometry(recording: str | os.PathLike[str] | None,
         if data is not None:
             where = f'the geometry attached to {recording} ({provenance.geometry_source})'
             try:
-                geometry = config_from_mapping(yaml.safe_load(data.decode('utf-8'))).geometry
-            except (UnicodeDecodeError, yaml.YAMLError, AttributeError, TypeError) as exc:
+                geometry = config_from_text(data.decode('utf-8')).geometry
+            except (UnicodeDecodeError, AttributeError, TypeError) as exc:
                 raise ConfigError(f'{where} is not a geometry file: {type(exc).__name__}; '
                                   'pass --config') from None
             except ConfigError as exc:

@@ -2,8 +2,11 @@
 
 Every bad geometry file gives one line on stderr, ``gear-kinematics: error: ...``, that
 names the file and the offending key, value or station, and exit code 2 (STYLE.md rule 5);
-the library raises the same message as a ConfigError. The good paths reproduce the paper:
-the sweep CSV of Section 3.1 and the dyad analysis of Section 3.4.
+the library raises the same message as a ConfigError. The file is read as YAML 1.2, strictly:
+a key given twice is an error naming both lines, ``1e308`` is a number and ``1e400`` (an
+overflow to inf) an error naming its key, for a file and a recording's attached geometry
+alike. The good paths reproduce the paper: the sweep CSV of Section 3.1 and the dyad
+analysis of Section 3.4.
 """
 
 from __future__ import annotations
@@ -23,13 +26,19 @@ import pytest
 import yaml
 
 import gear_kinematics as gk
+from gear_kinematics.bag import provenance
+from gear_kinematics.bag.writer import Recorder, TopicSpec
 from gear_kinematics.model.config import default_config_path
 from gear_kinematics.model.sweep import stroke_sweep
+from gear_kinematics.offline.geometry_source import choose_geometry
+from gear_kinematics.wire import msgdefs
+from gear_kinematics.wire.encode import float64_cdr
 
 CLI = Path(sys.executable).with_name('gear-kinematics')
 PREFIX = 'gear-kinematics: error: '
 TABLE2 = gk.load_geometry()
-TABLE2_MAPPING: dict[str, Any] = yaml.safe_load(default_config_path().read_text())
+TABLE2_TEXT = default_config_path().read_text()
+TABLE2_MAPPING: dict[str, Any] = yaml.safe_load(TABLE2_TEXT)
 
 # The columns of the sweep CSV, as the issue lists them.
 ISSUE_COLUMNS = (
@@ -129,6 +138,15 @@ BAD_FILES: dict[str, tuple[Any, tuple[str, ...]]] = {
     'empty file': ('', ('expected a mapping',)),
     'malformed YAML': ('links_mm: {BC: [1, 2\n', ('malformed YAML', 'line 2')),
     'tab indentation': ('links_mm:\n\tBC: 1\n', ('malformed YAML', 'line 2')),
+    'branch not a string': (table2_with(assembly__B=['right']), ('assembly.B', "['right']")),
+    'integer beyond the float range': (
+        TABLE2_TEXT.replace('KL: 200.000', 'KL: 1' + '0' * 400),
+        ('links_mm.KL', 'expected a finite number', '(401 characters)', 'overflows to inf')),
+    'anchor defined twice': (
+        TABLE2_TEXT.replace('GH: 190.000', 'GH: &g 190.000').replace('KL: 200.000',
+                                                                    'KL: &g 200.000'),
+        ("duplicate anchor 'g' at line 4",)),
+    'not a date': (TABLE2_TEXT + 'extras: 2026-13-01\n', ('malformed YAML', 'month')),
 }
 
 
@@ -163,6 +181,105 @@ def test_loader_raises_the_same_config_error(tmp_path, case):
     assert '\n' not in message and str(path) in message
     for fragment in BAD_FILES[case][1]:
         assert fragment in message
+
+
+def _line(text: str, start: str) -> int:
+    """The 1-based number of the first line of ``text`` that starts with ``start``."""
+    return next(n for n, line in enumerate(text.splitlines(), 1) if line.startswith(start))
+
+
+_DYAD_40 = 'dyad: {gamma_min_deg: 40.0}\n'
+_BLOCK_DYAD = TABLE2_TEXT.replace('dyad: {gamma_min_deg: 35.0}',
+                                  'dyad:\n  gamma_min_deg: 35.0\n  gamma_min_deg: 40.0')
+_FLOW_KL = TABLE2_TEXT.replace('KL: 200.000}', 'KL: 200.000, KL: 201.0}')
+# id -> (file text, the error after '<file>: '): each exactly one line.
+STRICT_FILES: dict[str, tuple[str, str]] = {
+    'section given twice': (
+        TABLE2_TEXT + _DYAD_40,
+        f"duplicate key 'dyad' at line {len(TABLE2_TEXT.splitlines()) + 1} "
+        f"(first at line {_line(TABLE2_TEXT, 'dyad:')})"),
+    'key given twice in a section': (
+        _BLOCK_DYAD,
+        f"duplicate key 'dyad.gamma_min_deg' at line {_line(_BLOCK_DYAD, 'dyad:') + 2} "
+        f"(first at line {_line(_BLOCK_DYAD, 'dyad:') + 1})"),
+    'key given twice on one line': (
+        _FLOW_KL,
+        f"duplicate key 'links_mm.KL' at line {_line(_FLOW_KL, 'links_mm:')}, column "
+        f"{_FLOW_KL.splitlines()[_line(_FLOW_KL, 'links_mm:') - 1].rindex('KL') + 1} "
+        f"(first at line {_line(_FLOW_KL, 'links_mm:')}, column "
+        f"{_FLOW_KL.splitlines()[_line(_FLOW_KL, 'links_mm:') - 1].index('KL:') + 1})"),
+    'merge key given twice': (
+        TABLE2_TEXT.replace('dyad: {gamma_min_deg: 35.0}',
+                            'dyad:\n  <<: &d {gamma_min_deg: 35.0}\n  <<: *d'),
+        f"duplicate key 'dyad.<<' at line {_line(TABLE2_TEXT, 'dyad:') + 2} "
+        f"(first at line {_line(TABLE2_TEXT, 'dyad:') + 1})"),
+    '1e308, a number': (
+        TABLE2_TEXT.replace('rate_mm_s: 21.075', 'rate_mm_s: 1e308'),
+        'actuator: s = inf mm at t = 8 s is outside (434.278, 683.270) mm, where triangle '
+        'ABC does not close (actuator length out of reach of BC)'),
+    '1e400, an overflow': (
+        TABLE2_TEXT.replace('rate_mm_s: 21.075', 'rate_mm_s: 1e400'),
+        'actuator.rate_mm_s: expected a finite number, got 1e400 (overflows to inf)'),
+    '-1e400 in a point': (
+        TABLE2_TEXT.replace('A: [616.5, -54.0]', 'A: [616.5, -1e400]'),
+        'fixed_joints_mm.A[1]: expected a finite number, got -1e400 (overflows to inf)'),
+    'key typo': (
+        TABLE2_TEXT.replace('gamma_min_deg:', 'gamma_min_dge:'),
+        "unknown key 'dyad.gamma_min_dge' (expected gamma_min_deg)"),
+}
+
+
+@pytest.mark.parametrize('case', list(STRICT_FILES))
+def test_strict_yaml_error_is_exactly_one_line(tmp_path, case):
+    """YAML 1.2, strictly: a key given twice, 1e308, 1e400 and a key typo.
+
+    Through `dyad --config` (exit 2) and load_geometry alike the error is exactly
+    ``<file>: <what>``: a duplicate names the key's dotted path and both lines (and both
+    columns when they share a line), an overflow the key and the number as written, and
+    1e308 is read as the number it is (so the stroke check says why it cannot be).
+    """
+    text, expected = STRICT_FILES[case]
+    path = tmp_path / 'geometry.yaml'
+    path.write_text(text, encoding='utf-8')
+    line = assert_one_line_error(run('dyad', '--config', str(path)))
+    assert line == f'{PREFIX}{path}: {expected}'
+    with pytest.raises(gk.ConfigError) as info:
+        gk.load_geometry(path)
+    assert str(info.value) == f'{path}: {expected}'
+
+
+def test_exponents_without_a_point_are_numbers(tmp_path):
+    """YAML 1.2: 2e2 and 1e308 are numbers (YAML 1.1 read them as strings)."""
+    path = tmp_path / 'geometry.yaml'
+    path.write_text(TABLE2_TEXT.replace('KL: 200.000', 'KL: 2e2').replace(
+        'down_tolerance_mm: 0.5', 'down_tolerance_mm: 1e308'), encoding='utf-8')
+    geometry = gk.load_geometry(path)
+    assert geometry.KL_mm == 200.0 and geometry.down_tolerance_mm == 1e308
+    assert geometry.GH_mm == TABLE2.GH_mm
+
+
+def test_attached_geometry_is_read_by_the_same_strict_loader(tmp_path):
+    """A recording's attached geometry file: a key given twice is the same one line.
+
+    The attachment is parsed as a file is, and the error names the recording and the
+    attachment, the key and both lines, and asks for --config.
+    """
+    bag = tmp_path / 'run'
+    with Recorder(bag, topics=[TopicSpec('/actuator/length', msgdefs.FLOAT64)],
+                  attachments=[provenance.geometry_attachment(
+                      (TABLE2_TEXT + _DYAD_40).encode(), 1)]) as recorder:
+        recorder.write('/actuator/length', float64_cdr(0.45), 1)
+    source = provenance.read_provenance(bag).geometry_source
+    with pytest.raises(gk.ConfigError) as info:
+        choose_geometry(bag, None)
+    assert str(info.value) == (f'the geometry attached to {bag} ({source}): '
+                               f'{STRICT_FILES["section given twice"][1]}; pass --config')
+    good = tmp_path / 'good'
+    with Recorder(good, topics=[TopicSpec('/actuator/length', msgdefs.FLOAT64)],
+                  attachments=[provenance.geometry_attachment(TABLE2_TEXT.encode(), 1)]
+                  ) as recorder:
+        recorder.write('/actuator/length', float64_cdr(0.45), 1)
+    assert choose_geometry(good, None).geometry == TABLE2
 
 
 def test_dyad_fold_error_names_the_station(tmp_path):
