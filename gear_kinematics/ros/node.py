@@ -101,11 +101,16 @@ class GearKinematicsNode(Node):
     """
 
     def __init__(self, *, managed: bool = False, **kwargs: Any) -> None:
+        overrides = parameters.given_overrides(NODE_NAME, kwargs)
+        parameters.check_start_values(overrides)
         super().__init__(NODE_NAME, **kwargs)
         self._managed = managed
         self.add_on_set_parameters_callback(parameters.validate)
         self.add_pre_set_parameters_callback(parameters.coerce)
         parameters.declare(self, fixed=not managed)
+        self._unknown_parameters = parameters.unknown_parameters(self, overrides)
+        for name, hint in self._unknown_parameters:
+            self.get_logger().warning(f'unknown parameter {name!r} ignored{hint}')
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._ros_clock = self.get_clock()
         self._sim_time = bool(self.get_parameter('use_sim_time').value)
@@ -131,8 +136,13 @@ class GearKinematicsNode(Node):
         Raises
         ------
         GearKinematicsError
-            If the geometry file cannot be loaded or a QoS override is invalid (one line).
+            If the geometry file cannot be loaded, a QoS override is invalid, or a parameter
+            is unknown and ``strict_parameters`` is set (one line).
         """
+        if self._unknown_parameters and self.get_parameter('strict_parameters').value:
+            name, hint = self._unknown_parameters[0]
+            raise parameters.ParameterError(
+                f'strict_parameters: unknown parameter {name!r}{hint}')
         self.mode: str = self.get_parameter('mode').value
         self.input_type: str = self.get_parameter('input_type').value
         self.geometry_path = self.get_parameter('config').value or str(default_config_path())

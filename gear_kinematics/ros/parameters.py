@@ -2,15 +2,22 @@
 
 The float parameters (:data:`FLOAT_RANGES`) are declared with ``dynamic_typing``, so that
 `-p rate_hz:=200` (an integer) is accepted through rclpy's public API; :func:`validate` (an
-on-set callback, so it also checks the values given at start) holds every one to a number in
-its range, and :func:`coerce` (a pre-set callback) turns an integer set at run time into a
-double. rclpy's private parameter overrides are never touched.
+on-set callback) holds every one to a number in its range, and :func:`coerce` (a pre-set
+callback) turns an integer set at run time into a double.
+
+What the node was given at start (``-p``, a params file, ``/**`` sections included) is read
+by :func:`given_overrides`, through rclpy's public API: a short-lived node of the same name
+that declares every override it is given. :func:`check_start_values` then says, in one line
+that starts with the parameter's name, what is wrong with a value before anything is
+declared, and :func:`unknown_parameters` names every override the node does not declare.
 """
 
 from __future__ import annotations
 
+import difflib
 import math
 import sys
+from typing import Any
 
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -18,7 +25,6 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
-from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -49,6 +55,83 @@ FIXED_WHILE_CONFIGURED = ('mode', 'config', 'rate_hz', 'record_path', 'rate_wind
 INPUT_LENGTH, INPUT_JOINT_STATE = 'length', 'joint_state'
 #: Default of diagnostic_updater.period, s (diagnostic_updater's own default).
 DIAGNOSTIC_PERIOD_S = 1.0
+#: The parameters whose values are one of a few strings.
+CHOICES: dict[str, tuple[str, ...]] = {
+    'mode': ('generate', 'subscribe'),
+    'input_type': (INPUT_LENGTH, INPUT_JOINT_STATE),
+}
+#: Declared by every rclpy node, not by this package.
+_RCLPY_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
+
+
+class ParameterError(GearKinematicsError):
+    """A parameter given at start that the node cannot take (one line, its name first)."""
+
+
+def given_overrides(node_name: str, node_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """Every parameter override a node named ``node_name`` is given, name -> value.
+
+    A short-lived node of that name, made with the same context, namespace and arguments,
+    declares every override it is given (``automatically_declare_parameters_from_overrides``)
+    and is destroyed at once; it offers no parameter services and logs nothing to /rosout.
+    """
+    passed = {key: node_kwargs[key] for key in ('context', 'cli_args', 'namespace',
+                                                 'use_global_arguments', 'parameter_overrides')
+              if key in node_kwargs}
+    probe = Node(node_name, automatically_declare_parameters_from_overrides=True,
+                 start_parameter_services=False, enable_rosout=False, **passed)
+    try:
+        names = probe.list_parameters([], 0).names
+        return {name: probe.get_parameter(name).value for name in names
+                if name not in _RCLPY_PARAMETERS}
+    finally:
+        probe.destroy_node()
+
+
+def _problem(name: str, value: Any) -> str | None:
+    """What is wrong with ``value`` for ``name`` (None: nothing this module checks)."""
+    if name in FLOAT_RANGES:
+        low, high = FLOAT_RANGES[name]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not low <= value <= high:
+            return f'expected a number in [{low:g}, {high:g}], got {value!r}'
+    if name in CHOICES and value not in CHOICES[name]:
+        expected = ' or '.join(repr(choice) for choice in CHOICES[name])
+        return f'expected {expected}, got {value!r}'
+    if name == 'frame_id' and not value:
+        return 'must not be empty'
+    return None
+
+
+def check_start_values(overrides: dict[str, Any]) -> None:
+    """Refuse a bad value given at start, before it is declared.
+
+    Raises
+    ------
+    ParameterError
+        ``<name>: <what is wrong>, got <value>`` for the first bad value: out of range, not one
+        of the choices, or of another type than the parameter's.
+    """
+    for name, value in overrides.items():
+        problem = _problem(name, value)
+        if problem is None and name in _TYPES and name not in FLOAT_RANGES:
+            expected = _TYPES[name]
+            if expected is not None and Parameter.Type.from_parameter_value(value) != expected:
+                problem = f'expected {_TYPE_WORDS[expected]}, got {value!r}'
+        if problem is not None:
+            raise ParameterError(f'{name}: {problem}')
+
+
+def unknown_parameters(node: Node, overrides: dict[str, Any]) -> list[tuple[str, str]]:
+    """Each override the node does not declare, and a hint: `` (did you mean 'known'?)``."""
+    declared = set(node.list_parameters([], 0).names)
+    lowered = {known.lower(): known for known in declared}
+    unknown = []
+    for name in sorted(set(overrides) - declared):
+        close = difflib.get_close_matches(name.lower(), list(lowered), n=1, cutoff=0.6)
+        hint = f' (did you mean {lowered[close[0]]!r}?)' if close else ''
+        unknown.append((name, hint))
+    return unknown
 
 
 def _descriptor(description: str, *, read_only: bool = False,
@@ -126,16 +209,11 @@ def declare(node: Node, *, fixed: bool = True) -> None:
     node.declare_parameter('console_status', 'auto', ParameterDescriptor(
         description='print a status line about once a second: true, false or auto (when '
                     'stdout is a terminal)', read_only=fixed, dynamic_typing=True))
+    node.declare_parameter('strict_parameters', False, _descriptor(
+        'an unknown parameter given at start is a start error, not a warning',
+        read_only=fixed))
     foxglove_port(node)
     console_status(node)
-    mode = node.get_parameter('mode').value
-    if mode not in ('generate', 'subscribe'):
-        raise InvalidParameterValueException('mode', mode,
-                                             "expected 'generate' or 'subscribe'")
-    input_type = node.get_parameter('input_type').value
-    if input_type not in (INPUT_LENGTH, INPUT_JOINT_STATE):
-        raise InvalidParameterValueException(
-            'input_type', input_type, f'expected {INPUT_LENGTH!r} or {INPUT_JOINT_STATE!r}')
 
 
 def foxglove_port(node: Node) -> int | None:
@@ -143,7 +221,7 @@ def foxglove_port(node: Node) -> int | None:
 
     Raises
     ------
-    InvalidParameterValueException
+    ParameterError
         For anything but an integer 0-65535 or an empty string.
     """
     from gear_kinematics.ros.live import port_from_parameter
@@ -151,7 +229,7 @@ def foxglove_port(node: Node) -> int | None:
     try:
         return port_from_parameter(value)
     except ValueError as exc:
-        raise InvalidParameterValueException('foxglove_port', value, str(exc)) from None
+        raise ParameterError(f'foxglove_port: {exc}, got {value!r}') from None
 
 
 def console_status(node: Node) -> bool:
@@ -159,7 +237,7 @@ def console_status(node: Node) -> bool:
 
     Raises
     ------
-    InvalidParameterValueException
+    ParameterError
         For anything but true, false or 'auto'.
     """
     from gear_kinematics.ros.console import wanted
@@ -167,7 +245,7 @@ def console_status(node: Node) -> bool:
     try:
         return wanted(value, sys.stdout)
     except ValueError as exc:
-        raise InvalidParameterValueException('console_status', value, str(exc)) from None
+        raise ParameterError(f'console_status: {exc}, got {value!r}') from None
 
 
 def input_rate_bounds(node: Node) -> FrequencyBounds:
@@ -213,15 +291,20 @@ def coerce(params: list[Parameter]) -> list[Parameter]:
 def validate(params: list[Parameter]) -> SetParametersResult:
     """Refuse, with a reason, what the descriptors alone let through."""
     for param in params:
-        if param.name == 'frame_id' and not param.value:
-            return SetParametersResult(successful=False, reason='frame_id must not be empty')
-        if param.name in FLOAT_RANGES:
-            low, high = FLOAT_RANGES[param.name]
-            value = param.value
-            if param.type_ not in (Parameter.Type.DOUBLE, Parameter.Type.INTEGER) \
-                    or not low <= value <= high:
-                return SetParametersResult(
-                    successful=False,
-                    reason=f'{param.name} must be a number in [{low:g}, {high:g}], '
-                           f'got {value!r}')
+        problem = _problem(param.name, param.value)
+        if problem is not None:
+            return SetParametersResult(successful=False, reason=f'{param.name}: {problem}')
     return SetParametersResult(successful=True)
+
+
+#: The type of every parameter's value at start (None: any, ``dynamic_typing``).
+_TYPES: dict[str, Parameter.Type | None] = {
+    'mode': Parameter.Type.STRING, 'config': Parameter.Type.STRING,
+    'loop': Parameter.Type.BOOL, 'frame_id': Parameter.Type.STRING,
+    'record_path': Parameter.Type.STRING, 'input_type': Parameter.Type.STRING,
+    'input_rate.window_size': Parameter.Type.INTEGER, 'foxglove_port': None,
+    'foxglove_host': Parameter.Type.STRING, 'console_status': None,
+    'strict_parameters': Parameter.Type.BOOL,
+}
+_TYPE_WORDS = {Parameter.Type.STRING: 'a string', Parameter.Type.BOOL: 'true or false',
+               Parameter.Type.INTEGER: 'an integer'}

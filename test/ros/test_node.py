@@ -433,7 +433,7 @@ def test_parameter_updates_validated(tmp_path):
         for name, result in refused.items():
             assert not result.successful, name
             assert result.reason, name
-        assert 'frame_id must not be empty' in refused['frame_id'].reason
+        assert 'frame_id: must not be empty' in refused['frame_id'].reason
         assert set_one('frame_id', 'fuselage').successful
         assert p.spin_until(lambda: js and js[-1][1].header.frame_id == 'fuselage', WAIT_S)
         frames = [m.header.frame_id for _, m in js]
