@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 import sys
+import time
 from typing import Any, NamedTuple, TYPE_CHECKING
 
 from gear_kinematics.errors import LiveViewError
@@ -48,6 +49,8 @@ class Sinks:
         self.live: LiveView | None = None
         self.console: StatusLine | None = None
         self._recorder_error_logged = False
+        self._record_path = ''
+        self._recording_since_s = 0.0
 
     def open_recorder(self, record_path: str, topics: Sequence[ServedTopic], *,
                       geometry_bytes: bytes, parameters: Mapping[str, Any], now_ns: int
@@ -66,6 +69,8 @@ class Sinks:
             record_path, topics=[TopicSpec(t.topic, t.type_name, t.qos) for t in topics],
             custom_data=provenance.custom_data(geometry_bytes, dict(parameters)),
             attachments=[provenance.geometry_attachment(geometry_bytes, now_ns)])
+        self._record_path = record_path
+        self._recording_since_s = time.monotonic()
         if self.recorder.error is None:
             self._logger.info(f'recording to {self.recorder.file_path}')
         return self.recorder_status()
@@ -138,4 +143,9 @@ class Sinks:
         recorder, self.recorder = self.recorder, None
         if recorder is not None:
             recorder.close()
+            count = sum(recorder.stats.written.values())
+            seconds = time.monotonic() - self._recording_since_s
+            path = self._record_path
+            self._logger.info(f'recording finished: {path} ({count} messages, {seconds:.1f} s); '
+                              f'analyze it with: gear-kinematics analyze {path}')
 
