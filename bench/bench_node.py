@@ -351,7 +351,7 @@ def run_capacity(driver: Driver, seconds: float, max_rate_hz: float) -> list[Rou
 def run_hot(calls: int) -> None:
     """The node's ``take_inputs`` called ``calls`` times in a loop, in this process.
 
-    Issue 10's own baseline method (about 820 us over 1000 calls of the callback, no
+    The per-call method (about 820 us over 1000 calls of the callback, no
     subscribers): the same node class, in subscribe mode, one sample per call, with recording
     off and on. The node has an rclpy context of its own; nothing subscribes to its outputs.
     """

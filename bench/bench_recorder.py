@@ -43,9 +43,9 @@ from std_msgs.msg import ColorRGBA, Float64
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from gear_kinematics.wire.serialize import ObjectSerializer
 from gear_kinematics.bag.writer import Recorder, TopicSpec
 from gear_kinematics.model.topology import MOBILE_JOINTS
+from gear_kinematics.wire.serialize import ObjectSerializer
 
 ROUNDS = 7             # interleaved rounds per comparison; medians over them
 CALLS = 400            # calls per candidate per round in measurement 1

@@ -3,7 +3,7 @@
 Benchmarks report ratios measured side by side in one run; this line lets a reader scale the
 few absolute figures to their own machine. The reference is a fixed pure-Python loop of 3 M
 additions, best of three so that a burst of load does not set it: 0.08 s on the machine the
-README's figures came from, 0.93 s on the slowest seen (issue 8). The loop's time depends on
+figures in docs/benchmarks.md came from, 0.93 s on the slowest seen. The loop's time depends on
 the interpreter as much as on the CPU, so the line names the Python version; it also gives
 the core count and the load average (other work on the machine), and, where the benchmark
 measures it, the p50 of the bare rclpy relay (bench/relay.py), the baseline of the ROS

@@ -1,6 +1,6 @@
 """Real-ROS test harness: node processes and an in-process probe on its own rclpy context.
 
-Tests wait for the content they need, never for a time (issue 8): a wait ends as soon as
+Tests wait for the content they need, never for a time: a wait ends as soon as
 its condition holds, and its deadline is generous, so that a slow or loaded machine only
 makes a passing test take longer. :data:`START_S` covers a node process's start-up and
 discovery, :data:`WAIT_S` any one answer after that.

@@ -1,4 +1,4 @@
-"""The package's layout holds (issue 9): tiers in one direction, one home per dependency.
+"""The package's layout holds: tiers in one direction, one home per dependency.
 
 Read from the source with :mod:`ast` (function-level imports included), so a lazy import
 that crosses a tier is caught too. The tiers, lowest first::
@@ -91,7 +91,7 @@ def test_each_dependency_has_one_home(path):
 
 @pytest.mark.parametrize('path', MODULES, ids=_where)
 def test_no_module_is_longer_than_600_lines(path):
-    """Each module stays readable in one sitting (issue 9: at most 600 lines)."""
+    """Each module stays readable in one sitting (at most 600 lines)."""
     assert len(path.read_text().splitlines()) <= MAX_LINES, _where(path)
 
 
@@ -108,7 +108,7 @@ def test_error_classes_live_in_errors_py():
 
 
 def test_no_private_api_of_the_libraries_nor_process_wide_switches():
-    """Issue 9: none of these remain anywhere in the package."""
+    """None of these remain anywhere in the package."""
     for path in MODULES:
         text = path.read_text()
         for banned in ('_parameter_overrides', 'setswitchinterval', 'breakup_chunk',

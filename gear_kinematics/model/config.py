@@ -48,7 +48,7 @@ _OPTIONAL_SECTIONS = ('assembly', 'indication')
 _CHECK_STATIONS = 2001
 
 
-#: The packaged Table 2 geometry with the tolerances of issue 13.
+#: The packaged Table 2 geometry with its manufacturing tolerances.
 TOLERANCES_CONFIG_NAME = 'landing_gear_tolerances.yaml'
 
 

@@ -436,7 +436,7 @@ def test_qos_from_rclpy_profile_and_mapping():
 def test_sigkill_keeps_what_reached_the_disk_and_recover_indexes_the_rest(tmp_path):
     """A recorder SIGKILLed at ~1 kHz keeps every message already on disk; recover indexes it.
 
-    No wall-clock bound (issue 8): the test waits until more than 500 ticks are readable by
+    No wall-clock bound: the test waits until more than 500 ticks are readable by
     streaming, kills the writer, and requires that nothing readable before the kill is lost
     and that what is left is a gapless prefix.
     """

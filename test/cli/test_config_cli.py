@@ -1,7 +1,7 @@
 """The geometry loader and the `gear-kinematics` command line, at their edges.
 
 Every bad geometry file gives one line on stderr, ``gear-kinematics: error: ...``, that
-names the file and the offending key, value or station, and exit code 2 (STYLE.md rule 5);
+names the file and the offending key, value or station, and exit code 2;
 the library raises the same message as a ConfigError. The file is read as YAML 1.2, strictly:
 a key given twice is an error naming both lines, ``1e308`` is a number and ``1e400`` (an
 overflow to inf) an error naming its key, for a file and a recording's attached geometry
@@ -40,7 +40,7 @@ TABLE2 = gk.load_geometry()
 TABLE2_TEXT = default_config_path().read_text()
 TABLE2_MAPPING: dict[str, Any] = yaml.safe_load(TABLE2_TEXT)
 
-# The columns of the sweep CSV, as the issue lists them.
+# The columns of the sweep CSV, as documented.
 ISSUE_COLUMNS = (
     ['t_s', 's_mm', 's_dot_mm_s', 's_ddot_mm_s2']
     + [f'{p}_{q}' for p in 'BDEFHIJKL'
@@ -49,7 +49,7 @@ ISSUE_COLUMNS = (
                             'tau', 'sigma')]
     + ['d2_mm', 'mu_H_deg', 'mu_B_deg'])
 
-# The keys of `dyad --json`, as the issue lists them.
+# The keys of `dyad --json`, as documented.
 ISSUE_JSON_KEYS = [
     'd2_max_mm', 'd2_min_mm', 't_d2_min_s', 'stretch_margin_mm', 'fold_margin_mm',
     'mu_H_max_deg', 'mu_H_min_deg', 'gamma_min_deg', 'criterion_met', 'violation_fraction',
@@ -161,7 +161,7 @@ def _bad_file(tmp_path: Path, case: str) -> Path:
 
 @pytest.mark.parametrize('case', list(BAD_FILES))
 def test_bad_geometry_file_is_one_line_exit_2(tmp_path, case):
-    """STYLE.md rule 5: each kind of bad geometry is one clear line and exit code 2.
+    """Fail loudly at the edge: each kind of bad geometry is one clear line and exit code 2.
 
     The line names the file and the key, value or station (Table 2 keys; for the stroke,
     the instant and actuator length where triangle ABC or the dyad stops closing).
@@ -306,7 +306,7 @@ def test_dyad_fold_error_names_the_station(tmp_path):
 @pytest.mark.parametrize('command', ['sweep', 'dyad'])
 @pytest.mark.parametrize('where', ['missing', 'directory', 'not UTF-8'])
 def test_unreadable_file_is_one_line_exit_2(tmp_path, command, where):
-    """STYLE.md rule 5: a missing file, a directory or undecodable bytes: one line, exit 2."""
+    """A missing file, a directory or undecodable bytes: one line, exit 2."""
     path = tmp_path / 'geometry.yaml'
     if where == 'directory':
         path.mkdir()
@@ -336,7 +336,7 @@ def default_sweep() -> subprocess.CompletedProcess[str]:
 
 
 def test_sweep_csv_columns_and_stations(default_sweep):
-    """Section 3.1 and Table 2: the issue's columns, in order, and 500 stations over 0-8 s.
+    """Section 3.1 and Table 2: the documented columns, in order, and 500 stations over 0-8 s.
 
     Both ends are included and the stations are evenly spaced in time.
     """
@@ -399,7 +399,7 @@ def _dyad_json(*args: str) -> dict[str, Any]:
 
 
 def test_dyad_json_keys_and_section_3_4_values():
-    """Section 3.4: `dyad --json` has exactly the issue's 13 keys and the paper's values.
+    """Section 3.4: `dyad --json` has exactly its 13 documented keys and the paper's values.
 
     The violation fraction is the exact 2.10 %, within one station step (1/499) of the
     paper's 500-station 2.2 %.

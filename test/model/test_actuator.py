@@ -1,4 +1,4 @@
-"""The node's actuator inputs: the generated stroke law and the rate estimator (issue 3)."""
+"""The node's actuator inputs: the generated stroke law and the rate estimator."""
 
 from __future__ import annotations
 

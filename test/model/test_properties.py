@@ -5,7 +5,7 @@ assembly branch (Section 2.1, Figure 2); a station counts where gk.assembles say
 linkage closes. At every such station each constraint that defines the linkage holds, and
 the velocities and accelerations are the time derivatives of those constraints. Outside the
 assembling range, and for non-finite input, gk.solve raises instead of returning NaN
-(STYLE.md, rule 5).
+(no silent NaN).
 """
 
 from __future__ import annotations
@@ -257,7 +257,7 @@ lengths = st.one_of(st.floats(400.0, 700.0), st.floats(-700.0, -400.0),
 @given(geometry=st.one_of(st.just(TABLE2), geometries()), s=lengths, s_dot=finite,
        s_ddot=finite, vector=st.booleans())
 def test_finite_solution_or_assembly_error(geometry, s, s_dot, s_ddot, vector):
-    """STYLE.md rule 5 (no silent NaN): any finite input gives a finite Solution or raises.
+    """No silent NaN: any finite input gives a finite Solution or raises.
 
     s is drawn inside and far outside the assembling range, s_dot and s_ddot over all
     finite floats, through the scalar and the vector path. A returned solution also keeps
@@ -314,7 +314,7 @@ def test_non_positive_length_is_refused(s, vector):
 @pytest.mark.parametrize(('s_dot', 's_ddot'), [(1e200, 0.0), (1e153, 0.0), (0.0, 1e308),
                                                (-1e300, 1e300)])
 def test_overflowing_rates_are_refused(s_dot, s_ddot, vector):
-    """STYLE.md rule 5: finite rates whose velocities or accelerations overflow raise.
+    """Fail loudly at the edge: finite rates whose velocities or accelerations overflow raise.
 
     They used to return inf or NaN accelerations silently.
     """
@@ -332,7 +332,7 @@ def test_overflowing_rates_are_refused(s_dot, s_ddot, vector):
 @pytest.mark.parametrize('which', [0, 1, 2], ids=['s', 's_dot', 's_ddot'])
 @pytest.mark.parametrize('vector', [False, True], ids=['scalar', 'vector'])
 def test_non_finite_input_raises(bad, which, vector):
-    """STYLE.md rule 5: NaN or infinite s, s_dot or s_ddot raises AssemblyError.
+    """Fail loudly at the edge: NaN or infinite s, s_dot or s_ddot raises AssemblyError.
 
     On the vector path the error names the station that holds the bad value.
     """
@@ -352,7 +352,7 @@ def test_non_finite_input_raises(bad, which, vector):
 @SETTINGS
 @given(geometry=geometries(), data=st.data())
 def test_scalar_path_equals_vector_path(geometry, data):
-    """STYLE.md rule 3: a float station and a one-station array give the same state.
+    """Scalar and vectorised agree: a float station and a one-station array, the same state.
 
     The scalar path (math, the node's per-message call) and the vectorised path (numpy)
     share one kernel; their results agree to rounding and have shapes () / (2,) and

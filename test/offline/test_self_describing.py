@@ -1,4 +1,4 @@
-"""Self-describing recordings (issue 11, part 8) and recordings of several gears (part 4).
+"""Self-describing recordings and recordings of several gears (part 4).
 
 Recordings are written by the package's Recorder with the custom_data and the geometry
 attachment the node writes (gear_kinematics.bag.provenance), and read back by independent

@@ -1,4 +1,4 @@
-"""ROS 2 conventions a test rig expects (issue 11), over real rclpy and Fast DDS.
+"""ROS 2 conventions a test rig expects, over real rclpy and Fast DDS.
 
 The node runs in its own process (`python -m gear_kinematics.ros.node`); an in-process probe
 on its own rclpy context publishes its input and reads its outputs. Covered: QoS overrides

@@ -1,4 +1,4 @@
-"""The live view (issue 12): the embedded Foxglove server, seen by a client nobody here wrote.
+"""The live view: the embedded Foxglove server, seen by a client nobody here wrote.
 
 The client is test/js/live_client.js: @foxglove/ws-protocol's FoxgloveClient over the `ws`
 package (Node.js), subprotocol foxglove.sdk.v1, decoding CDR with

@@ -1,4 +1,4 @@
-"""The managed node (issue 11, part 1) over real rclpy and Fast DDS, in its own process.
+"""The managed node over real rclpy and Fast DDS, in its own process.
 
 `python -m gear_kinematics.ros.managed` (installed as `lib/gear_kinematics/managed_node`) is an
 rclpy LifecycleNode. A client drives it with the standard lifecycle_msgs services

@@ -4,7 +4,7 @@ Each test starts `python -m gear_kinematics.ros.node` as a child process and tal
 in-process probe on its own rclpy context; conftest.py isolates the DDS domain. Every wait is
 for the content the test needs, with a generous deadline (ros_harness.START_S, WAIT_S); rates
 come from the node's own stamps, and the one time bounded is bounded by another time of the
-same run (issue 8).
+same run.
 """
 
 from __future__ import annotations
@@ -497,7 +497,7 @@ def test_gear_position_fault_on_bad_and_stale_input(tmp_path):
 
     The input timeout is an hour until the bad input has been seen and recovered from, then
     set to 0.3 s (a runtime parameter): a loaded machine's pauses between the probe's
-    samples cannot make the input stale in the middle of the sequence (issue 8: seen with a
+    samples cannot make the input stale in the middle of the sequence (seen with a
     0.3 s timeout from the start, a stale FAULT and a late DOWN before the recovery).
     """
     from rclpy.parameter import Parameter

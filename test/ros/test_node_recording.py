@@ -2,7 +2,7 @@
 
 The node runs in a child process over real Fast DDS; the bag it writes is read with
 rosbags (strict CDR sizes) and with the mcap reader + mcap-ros2-support. Waits are for
-content (messages received, records on disk), with generous deadlines (issue 8).
+content (messages received, records on disk), with generous deadlines.
 """
 
 from __future__ import annotations
@@ -137,7 +137,7 @@ def test_sigkill_then_recover(tmp_path):
     The recorder closes a chunk every flush interval: the test waits until the file holds a
     message past the 400th live joint_states (2 s at 200 Hz), kills the node, and finds that
     message still there. How far the file lags the live stream is the recorder benchmark's
-    business, not a test's (issue 8).
+    business, not a test's.
     """
     bag = tmp_path / 'bag'
     with probe() as p, node_process(tmp_path, {'record_path': str(bag), 'hold_s': 0.1,

@@ -1,4 +1,4 @@
-"""Serialize once: the bytes the node publishes are the bytes it records (issue 10).
+"""Serialize once: the bytes the node publishes are the bytes it records.
 
 The node runs in its own process over real Fast DDS, recording; the probe takes every topic
 with raw subscriptions (the CDR as it came off the wire). Every live payload must be in the

@@ -1,4 +1,4 @@
-"""Overload: input faster than the node can solve (issue 10, point 4).
+"""Overload: input faster than the node can solve.
 
 A child process publishes actuator/length as fast as it can (far past what the node can
 solve on any machine, since publishing costs a fraction of a solve), the node in its own

@@ -68,7 +68,7 @@ def test_colcon_layout(workspace):
     assert (prefix / 'share/gear_kinematics/package.xml').is_file()
     assert (prefix / 'share/gear_kinematics/msg_configs/landing_gear.yaml').is_file()
     assert os.access(prefix / 'lib/gear_kinematics/node', os.X_OK)
-    assert os.access(prefix / 'lib/gear_kinematics/managed_node', os.X_OK)  # issue 11
+    assert os.access(prefix / 'lib/gear_kinematics/managed_node', os.X_OK)
     for name in ('params.yaml', 'diagnostic_analyzers.yaml'):
         assert (prefix / 'share/gear_kinematics/msg_configs' / name).is_file()
     assert not (prefix / 'bin' / 'node').exists()
@@ -78,7 +78,7 @@ def test_ros2_run_resolution_starts_and_stops(workspace, tmp_path):
     """`ros2 run gear_kinematics node`: found via ament_index_python, starts, publishes, stops.
 
     The installed node must load its default geometry from the installed share directory.
-    It stops sooner than it took to start (a bound relative to this run, issue 8).
+    It stops sooner than it took to start (a bound relative to this run).
     """
     env = _installed_env(workspace)
     finder = subprocess.run(

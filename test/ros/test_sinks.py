@@ -96,7 +96,7 @@ def test_an_unwritable_path_is_an_error_status_logged_once(tmp_path):
 
 
 def test_a_live_view_port_in_use_is_one_error_line_and_no_view(tmp_path):
-    """Issue 12: a port someone holds: one error line, and the sinks go on without the view."""
+    """A port someone holds: one error line, and the sinks go on without the view."""
     logger, lines = _logger('port')
     with socket.socket() as taken:
         taken.bind(('127.0.0.1', 0))
