@@ -1,4 +1,4 @@
-"""Benchmark of `gear-kinematics tolerance` (issue 13; ``make bench``).
+"""Benchmark of `gear-kinematics tolerance` (``make bench``).
 
 Geometry-stations per second of the Monte Carlo tolerance analysis (N = 10**5 geometries of
 the shipped tolerances, M = 200 stations each, full state: positions, velocities,

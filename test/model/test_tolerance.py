@@ -1,4 +1,4 @@
-"""Monte Carlo tolerance analysis and dyad sizing for a yield (issue 13).
+"""Monte Carlo tolerance analysis and dyad sizing for a yield.
 
 Fractions are checked against independent estimates of cases with known answers, within
 4 binomial standard errors: the 3.70 mm stretch margin of Section 3.4 (taken from the
@@ -270,7 +270,7 @@ def test_all_zero_tolerances_and_a_missing_distribution_are_errors() -> None:
 
 
 def test_shipped_example_is_the_issue_text() -> None:
-    """msg_configs/landing_gear_tolerances.yaml: Table 2 and the tolerances of issue 13."""
+    """msg_configs/landing_gear_tolerances.yaml: Table 2 and its manufacturing tolerances."""
     config = config_from_mapping(TOLERANCES_MAPPING)
     assert config.geometry == TABLE2
     assert config.tolerances is not None
