@@ -7,17 +7,24 @@ the recording's message count::
     gear_kinematics: generate | publish 100.0 Hz | s 512.346 mm | IN_TRANSIT | mu_H 71.2 deg
     | dyad OK | input OK | recorded 2310 msgs
 
-(one line). The node hands over what it has at hand per sample (:meth:`StatusLine.sample`
-only stores it) and the statuses it raises between samples (:meth:`StatusLine.set_status`:
-stale or rejected input, a dyad at a dead centre). A daemon thread prints on a wall-clock
-period and works the levels out there, so a paused sim clock or a silent input still shows,
-and neither formatting nor printing runs on the node's thread. Levels follow
-diagnostic_msgs: OK 0, WARN 1, ERROR 2, STALE 3.
+(one line). On a terminal the line is rewritten in place (carriage return, the line, clear to
+the end of the line) and one line is kept each time the gear position changes, so the
+scrollback holds one line per position (the last of each); a line wider than the terminal is
+cut to its width, as a wrapped line could not be rewritten. On anything else (a pipe, a file)
+each refresh is a plain line of its own.
+
+The node hands over what it has at hand per sample (:meth:`StatusLine.sample` only stores it)
+and the statuses it raises between samples (:meth:`StatusLine.set_status`: stale or rejected
+input, a dyad at a dead centre). A daemon thread prints on a wall-clock period and works the
+levels out there, so a paused sim clock or a silent input still shows, and neither formatting
+nor printing runs on the node's thread. Levels follow diagnostic_msgs: OK 0, WARN 1, ERROR 2,
+STALE 3.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+import os
 import threading
 import time
 from typing import NamedTuple, TextIO
@@ -73,7 +80,8 @@ class StatusLine:
     limits : health.Limits
         The geometry's thresholds, to work out the dyad and input levels of a sample.
     stream : TextIO
-        Where to print, normally ``sys.stdout`` when it is a terminal.
+        Where to print, normally ``sys.stdout`` when it is a terminal. When
+        ``stream.isatty()``, the line is rewritten in place; otherwise each refresh is a line.
     recorded : callable, optional
         Returns the number of messages recorded so far (None: not recording). Called from
         the printing thread.
@@ -97,6 +105,9 @@ class StatusLine:
         self._raised: dict[str, _Raised] = {}
         self._last_count = 0
         self._last_time_s = time.monotonic()
+        self._in_place = stream.isatty()
+        self._position = '--'  # the gear position of the last line()
+        self._open_position: str | None = None  # that of the unfinished in-place line
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name='status-line', daemon=True)
         self._thread.start()
@@ -133,10 +144,11 @@ class StatusLine:
                 levels[name] = raised[name].level
         if health.INPUT in raised and raised[health.INPUT].gear_position is not None:
             position = raised[health.INPUT].gear_position
+        self._position = position or '--'
         what = 'publish' if self.mode == 'generate' else 'input'
         parts = [f'{self.prefix}: {self.mode}', f'{what} {rate_hz:.1f} Hz',
                  's -- mm' if sample is None else f's {sample.s_mm:.3f} mm',
-                 position or '--',
+                 self._position,
                  'mu_H -- deg' if sample is None else f'mu_H {sample.mu_H_deg:.1f} deg']
         for label, name in (('dyad', health.DYAD), ('input', health.INPUT)):
             level = levels[name]
@@ -145,16 +157,50 @@ class StatusLine:
                      else f'recorded {self._recorded()} msgs')
         return ' | '.join(parts)
 
+    def _width(self) -> int | None:
+        """The terminal's width in columns, None when unknown (no file descriptor)."""
+        try:
+            return os.get_terminal_size(self._stream.fileno()).columns or None
+        except (OSError, ValueError):  # io.UnsupportedOperation is both
+            return None
+
+    def _refresh(self, now_s: float | None = None) -> None:
+        """Print the line once: in place on a terminal, else as a line of its own."""
+        line = self.line(now_s)
+        if not self._in_place:
+            self._stream.write(line + '\n')
+        else:
+            width = self._width()
+            if width is not None:
+                # The last column stays free: writing into it makes some terminals wrap.
+                line = line[:max(width - 1, 1)]
+            keep = self._open_position is not None and self._open_position != self._position
+            self._stream.write(('\n' if keep else '') + '\r' + line + '\x1b[K')
+            self._open_position = self._position
+        self._stream.flush()
+
     def _run(self) -> None:
         while not self._stop.wait(self._period_s):
             try:
-                self._stream.write(self.line() + '\n')
-                self._stream.flush()
+                self._refresh()
             except (OSError, ValueError):  # the terminal went away, or the stream was closed
                 return
 
     def close(self) -> None:
-        """Stop printing (waits for a line being printed to finish)."""
+        """Stop printing (waits for a line being printed to finish).
+
+        An in-place line is ended with a newline, so what the terminal shows next starts on a
+        line of its own.
+        """
         self._stop.set()
         if self._thread.is_alive() and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0 * self._period_s + 1.0)
+        if self._thread.is_alive() and self._thread is not threading.current_thread():
+            return  # stuck in a write: a newline now could land inside that line
+        if self._open_position is not None:
+            self._open_position = None
+            try:
+                self._stream.write('\n')
+                self._stream.flush()
+            except (OSError, ValueError):
+                pass

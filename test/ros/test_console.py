@@ -1,4 +1,7 @@
-"""The terminal status line (issue 12): its content, and when the node prints it.
+"""The terminal status line: its content, how it is printed, and when the node prints it.
+
+On a terminal the line is rewritten in place and one line is kept per gear position; on a
+pipe each refresh is a plain line.
 
 The node tests run `python -m gear_kinematics.ros.node` with its stdout on a pseudo-terminal
 (the `pty` module) and on a pipe: the line appears on the terminal only.
@@ -7,13 +10,16 @@ The node tests run `python -m gear_kinematics.ros.node` with its stdout on a pse
 from __future__ import annotations
 
 from collections.abc import Callable
+import fcntl
 import io
 import os
 import pty
 import re
 import select
+import struct
 import subprocess
 import sys
+import termios
 import threading
 import time
 from typing import Any
@@ -33,6 +39,7 @@ LINE = re.compile(r'gear_kinematics: (generate|subscribe) \| (publish|input) [0-
                   r's ([0-9.]+|--) mm \| (DOWN|IN_TRANSIT|UP|FAULT|--) \| '
                   r'mu_H ([0-9.]+|--) deg \| dyad (OK|WARN|ERROR|STALE|--) \| '
                   r'input (OK|WARN|ERROR|STALE|--) \| (not recording|recorded [0-9]+ msgs)')
+CLEAR = '\x1b[K'  # erase to the end of the line
 
 
 class _Lines(io.StringIO):
@@ -46,6 +53,13 @@ class _Lines(io.StringIO):
         n = super().write(text)
         self.written.set()
         return n
+
+
+class _Terminal(_Lines):
+    """A stream that says it is a terminal (no file descriptor, so no known width)."""
+
+    def isatty(self) -> bool:
+        return True
 
 
 LIMITS = health.limits(GEOMETRY)
@@ -123,9 +137,79 @@ def test_prints_on_its_own_thread_until_closed():
     assert stream.getvalue() == text
 
 
-class _Terminal(io.StringIO):
-    def isatty(self) -> bool:
-        return True
+def _refreshed(stream: io.StringIO, positions: list[str]) -> str:
+    """What one refresh per entry of ``positions`` (a sample at that position) writes."""
+    status = StatusLine(mode='generate', limits=LIMITS, stream=stream, period_s=3600.0)
+    try:
+        for position in positions:
+            status.sample(500.0, 300.0, 90.0, position)
+            status._refresh()
+    finally:
+        status.close()
+    return stream.getvalue()
+
+
+def test_terminal_line_is_rewritten_in_place():
+    """Same position: each refresh is CR, the line, erase to end of line; no newline between."""
+    text = _refreshed(_Terminal(), ['DOWN'] * 3)
+    body, end = text[:-1], text[-1]
+    assert end == '\n' and '\n' not in body  # the newline is close()'s
+    refreshes = body.split('\r')
+    assert refreshes[0] == '' and len(refreshes) == 4, text
+    assert all(r.endswith(CLEAR) and LINE.fullmatch(r[:-len(CLEAR)]) for r in refreshes[1:])
+
+
+def test_terminal_keeps_one_line_per_position_change():
+    """DOWN, DOWN, IN_TRANSIT, UP: the last DOWN and IN_TRANSIT lines are kept, UP is open."""
+    text = _refreshed(_Terminal(), ['DOWN', 'DOWN', 'IN_TRANSIT', 'IN_TRANSIT', 'UP'])
+    kept = text.split('\n')
+    assert len(kept) == 4 and kept[-1] == '', text  # 2 kept, the UP line, close()'s newline
+    shown = [LINE.fullmatch(line.rsplit('\r', 1)[-1].removesuffix(CLEAR)) for line in kept[:-1]]
+    assert [m and m[4] for m in shown] == ['DOWN', 'IN_TRANSIT', 'UP'], text
+    assert kept[0].count('\r') == 2 and kept[1].count('\r') == 2 and kept[2].count('\r') == 1
+
+
+def test_piped_lines_are_plain():
+    """Not a terminal: one plain line per refresh, no carriage return or escape codes."""
+    text = _refreshed(io.StringIO(), ['DOWN', 'DOWN', 'IN_TRANSIT'])
+    assert '\r' not in text and '\x1b' not in text
+    lines = text.split('\n')
+    assert len(lines) == 4 and lines[-1] == '' and all(LINE.fullmatch(x) for x in lines[:-1])
+
+
+def test_close_ends_the_in_place_line():
+    """The printing thread writes in place; close() ends with one newline, only when needed."""
+    stream = _Terminal()
+    status = StatusLine(mode='generate', limits=LIMITS, stream=stream, period_s=0.01)
+    status.sample(443.593, 371.30, 163.9, 'DOWN')
+    assert stream.written.wait(DEADLINE_S)
+    status.close()
+    text = stream.getvalue()
+    assert text.startswith('\r') and text.endswith(CLEAR + '\n') and text.count('\n') == 1
+    status.close()
+    assert stream.getvalue() == text  # a second close() adds nothing
+    quiet = _Terminal()
+    StatusLine(mode='generate', limits=LIMITS, stream=quiet, period_s=3600.0).close()
+    assert quiet.getvalue() == ''  # nothing written in place, nothing to end
+
+
+def test_terminal_line_is_cut_to_the_width():
+    """On a 40-column pseudo-terminal the line is cut to 39 columns, so it never wraps."""
+    controller, terminal = pty.openpty()
+    fcntl.ioctl(terminal, termios.TIOCSWINSZ, struct.pack('HHHH', 24, 40, 0, 0))
+    stream = open(terminal, 'w', closefd=True)
+    try:
+        status = StatusLine(mode='generate', limits=LIMITS, stream=stream, period_s=3600.0)
+        status._refresh()
+        status.close()
+        text = _read_until(controller, re.compile('\n'), DEADLINE_S)
+    finally:
+        stream.close()
+        os.close(controller)
+    full = StatusLine(mode='generate', limits=LIMITS, stream=io.StringIO(), period_s=3600.0)
+    full.close()
+    assert text in ('\r' + full.line()[:39] + CLEAR + '\r\n',  # the terminal's ONLCR
+                    '\r' + full.line()[:39] + CLEAR + '\n')
 
 
 def test_console_status_values():
@@ -194,7 +278,8 @@ def test_node_prints_status_on_a_terminal(tmp_path):
         _, err = node.communicate(timeout=30)
         os.close(controller)
     assert node.returncode == 0, err.decode()
-    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    assert '\r' in text and CLEAR in text  # rewritten in place
+    lines = [line.strip() for line in text.replace(CLEAR, '').splitlines() if line.strip()]
     assert len(lines) >= 2, text
     assert all(LINE.fullmatch(line) for line in lines), lines
     assert lines[-1].startswith('gear_kinematics: generate | publish ')
