@@ -7,10 +7,12 @@ import json
 import os
 from pathlib import Path
 import random
+import sys
 from typing import Any
 
 from gear_kinematics.cli.argtypes import bounded
 from gear_kinematics.errors import RigError
+from gear_kinematics.rig.progress import Progress
 from gear_kinematics.rig.runner import (
     DEFAULT_MAX_LATENCY_MS,
     format_report,
@@ -31,7 +33,8 @@ def register(sub: Any, config_help: str) -> None:
         'a monitor of every output, the recording analysed. The latency runs from the '
         "system clock just before each sample's publish to the middleware's received "
         "timestamp of its joint_states answer, so the rig's own work does not enter it. "
-        'Exit 0 only if every check held.')
+        'It reports each phase of the run on stderr as it happens (node started, primed, '
+        'the stroke, done), and the summary on stdout. Exit 0 only if every check held.')
     rig.add_argument('--duration', metavar='S', type=_POSITIVE, default=None,
                      help='run time (default: one retract-extend cycle with its holds)')
     rig.add_argument('--rate', metavar='HZ', type=_POSITIVE, default=100.0,
@@ -69,7 +72,8 @@ def run(args: argparse.Namespace) -> int:
                          dropout=args.dropout, dropout_s=args.dropout_s, hold_s=args.hold_s,
                          max_latency_ms=args.max_latency_ms, record=args.record,
                          config=args.config, seed=args.seed)
-    report = run_rig(options)
+    # Progress on stderr, always: stdout holds the summary only (with --json, one object).
+    report = run_rig(options, Progress(sys.stderr))
     if args.json:
         print(json.dumps(report.json_dict()))
     else:

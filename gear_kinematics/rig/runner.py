@@ -12,12 +12,18 @@ middleware's ``received_timestamp`` of its joint_states answer (set when the rig
 got it, before the monitor's executor or any of its Python work touches it; see
 :mod:`.monitor`), both on the system clock. The monitor takes raw bytes and decodes them
 after the run, so the rig takes little CPU from the node it measures.
+
+A run reports its phases as they happen (:mod:`.progress`). The node's start-up (from its
+process start until it answered the first sample) is a figure of its own: the input is STALE
+then by design (no sample has come yet), so the run's STALE time counts from the first
+answered sample on, and with no dropouts it is 0.
 """
 
 from __future__ import annotations
 
 import bisect
 from collections.abc import Sequence
+import dataclasses
 from dataclasses import dataclass, field
 import datetime
 import math
@@ -27,7 +33,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 from gear_kinematics.errors import GearKinematicsError, RigError
 from gear_kinematics.model.actuator import StrokeLaw
@@ -42,9 +48,13 @@ from gear_kinematics.rig.mock_actuator import (
     SamplePlan,
 )
 from gear_kinematics.rig.monitor import Decoded, Monitor
+from gear_kinematics.rig.progress import Progress
 from gear_kinematics.ros import diagnostics as health
 from gear_kinematics.wire import topics
 from gear_kinematics.wire.si import M_PER_MM, NS_PER_S
+
+if TYPE_CHECKING:
+    from gear_kinematics.offline.recording import DiagnosticSample
 
 NODE_PREFIX = 'gear_kinematics: '
 FAULT = health.FAULT
@@ -122,6 +132,8 @@ class RigRun:
     send_lag_s: list[float]
     node_code: int
     node_log: str
+    started_ns: int | None = None  # system clock just before the node's process started, ns
+    primed_ns: int | None = None   # middleware's receipt of the first answer (a prime's), ns
 
     @property
     def samples_sent(self) -> list[PlannedSample]:
@@ -159,8 +171,12 @@ def percentile(values: Sequence[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, int(round(q * (len(ordered) - 1))))]
 
 
-def run_rig(options: RigOptions) -> RigReport:
-    """Run the rig and return its report (see the module docstring)."""
+def run_rig(options: RigOptions, progress: Progress | None = None) -> RigReport:
+    """Run the rig and return its report (see the module docstring).
+
+    ``progress`` gets a line per phase of the run as it happens (default: none).
+    """
+    progress = progress or Progress(None)
     geometry = load_geometry(options.config)
     law = StrokeLaw(geometry, options.hold_s, loop=True)
     # One cycle (hold, retract, hold, extend) ending halfway through the next hold at s0.
@@ -173,12 +189,19 @@ def run_rig(options: RigOptions) -> RigReport:
         'rig-' + datetime.datetime.now().strftime('%Y%m%d-%H%M%S'))
     report = RigReport(options={**options.__dict__, 'duration_s': duration_s,
                                 'record': str(record_dir)})
-    run = _run(options, plan, geometry.s0_mm * M_PER_MM, record_dir)
-    _judge(report, geometry, law, options, run, record_dir)
+    try:
+        run = _run(options, plan, geometry.s0_mm * M_PER_MM, record_dir, law, duration_s,
+                   progress)
+        _judge(report, geometry, law, options, run, record_dir)
+        progress.line(f'done in {progress.elapsed_s():.2f} s: '
+                      f'{"PASS" if report.passed else "FAIL"}')
+    finally:
+        progress.close()
     return report
 
 
-def _run(options: RigOptions, plan: SamplePlan, s0_m: float, record_dir: Path) -> RigRun:
+def _run(options: RigOptions, plan: SamplePlan, s0_m: float, record_dir: Path,
+         law: StrokeLaw, duration_s: float, progress: Progress) -> RigRun:
     """Start the node, prime it, send the plan, collect the answers, stop the node."""
     import rclpy
     from rclpy.context import Context
@@ -205,16 +228,26 @@ def _run(options: RigOptions, plan: SamplePlan, s0_m: float, record_dir: Path) -
                '-p', f'input_timeout_s:={float(options.input_timeout_s)}',
                '-p', f'config:={options.config or default_config_path()}']
     log = tempfile.TemporaryFile()
+    started_ns = time.time_ns()
     node = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
+    progress.line(f'node started (pid {node.pid})')
     monitor.start()
     primes: list[float] = []
     answers = _Answers(monitor, primes)
+    primed_ns = None
     try:
         _wait_until_connected(monitor, publisher, node, log)
+        progress.line(f'connected after {(time.time_ns() - started_ns) / NS_PER_S:.2f} s')
         _prime(answers, primes, publisher, s0_m, node, log)
-        actuator.start()
-        actuator.join()
+        primed_ns = answers.to_primes[0].received.received_ns
+        progress.line(f'primed after {(primed_ns - started_ns) / NS_PER_S:.2f} s '
+                      '(first sample answered)')
+        progress.line(f'stroke running: {len(plan.samples)} samples over {duration_s:.2f} s '
+                      f'at {options.rate_hz:g} Hz')
+        sent_in_s = progress.stroke(actuator, law, duration_s)
         _wait_for_answers(monitor, answers, len(actuator.sent_index), node)
+        progress.line(f'stroke sent: {len(actuator.sent_index)} samples in {sent_in_s:.2f} s, '
+                      f'{len(answers.to_plan)} answers; stopping the node')
     finally:
         if node.poll() is None:
             node.send_signal(signal.SIGINT)
@@ -226,12 +259,14 @@ def _run(options: RigOptions, plan: SamplePlan, s0_m: float, record_dir: Path) -
         monitor.stop()
         rig.destroy_node()  # type: ignore[no-untyped-call]
         try_shutdown(context=context)
+    progress.line(f'node stopped (exit {node_code}); reading the recording')
     log.seek(0)
     answers.update()
     return RigRun(plan, list(actuator.sent_index), list(actuator.sent_ns), primes,
                   answers.to_plan, monitor.decoded(topics.JOINTS),
                   monitor.decoded(topics.GEAR_POSITION), monitor.decoded(topics.DIAGNOSTICS),
-                  list(actuator.lag_s), node_code, log.read().decode(errors='replace'))
+                  list(actuator.lag_s), node_code, log.read().decode(errors='replace'),
+                  started_ns, primed_ns)
 
 
 def _wait_until_connected(monitor: Monitor, publisher: Any, node: subprocess.Popen[bytes],
@@ -393,7 +428,9 @@ def _judge(report: RigReport, geometry: Geometry, law: StrokeLaw, options: RigOp
                         joint_states=len(run.answers), dropouts=len(run.plan.dropouts_s),
                         gear_positions=[d.msg.data for d in run.positions],
                         priming_samples=len(run.primes_m),
-                        samples_unanswered=len(samples) - matched)
+                        samples_unanswered=len(samples) - matched,
+                        startup_s=None if run.started_ns is None or run.primed_ns is None
+                        else (run.primed_ns - run.started_ns) / NS_PER_S)
     _judge_recording(report, geometry, run, record_dir)
 
 
@@ -441,15 +478,23 @@ def judge_latency(report: RigReport, options: RigOptions, run: RigRun) -> None:
 def _judge_recording(report: RigReport, geometry: Geometry, run: RigRun, record_dir: Path
                      ) -> None:
     """The recording, read back offline: the inputs as sent, the outputs as the model."""
-    from gear_kinematics.offline.analyze import analyze
+    from gear_kinematics.offline.analyze import analyze_recording
     from gear_kinematics.offline.recording import read_recording
     try:
-        analysis = analyze(record_dir, geometry)
-        lengths = read_recording(record_dir, topics=(topics.INPUT,)).lengths
+        recording = read_recording(record_dir)
+        # As `gear-kinematics analyze` gives it, from the one reading of the file.
+        analysis = dataclasses.replace(analyze_recording(recording, geometry),
+                                       namespace=recording.namespace)
     except GearKinematicsError as exc:
         report.checks.append(Check('recording_analyzed', False, str(exc)))
         return
+    lengths = recording.lengths
     report.analysis = analysis.json_dict()
+    # The first input recorded is the first the node answered (it records what it solved).
+    first_ns = None if lengths is None or not lengths.size else int(lengths.log_time_ns[0])
+    startup_stale_s, run_stale_s = split_input_stale_s(recording.diagnostics, first_ns,
+                                                       recording.end_time_ns)
+    report.stats.update(input_stale_startup_s=startup_stale_s, input_stale_run_s=run_stale_s)
     # Every output against the model at the input it was logged after (the node logs each
     # solved input at a time of its own, just before its outputs).
     deviations = [d.max_abs_error for group in (analysis.joint_states_deviation,
@@ -468,6 +513,32 @@ def _judge_recording(report: RigReport, geometry: Geometry, run: RigRun, record_
         f'deviation of the outputs from the model {worst_dev:.3g} (m or rad)'))
 
 
+def split_input_stale_s(diagnostics: Sequence[DiagnosticSample], first_answer_ns: int | None,
+                        end_ns: int) -> tuple[float | None, float | None]:
+    """The input's STALE time before the node's first answer, and from it on, s.
+
+    Until the first sample is answered the input is STALE by design (none has come); that
+    is start-up, not a fault of the run. The node publishes the input's new level with that
+    first answer, so the run's part starts at the first status logged at or after
+    ``first_answer_ns``, the start-up's part ends there, and together they are the
+    recording's STALE time as :func:`~gear_kinematics.offline.analyze.level_times_s` gives
+    it. Both are None without an input status; the run's is None with no answer at all.
+    """
+    from gear_kinematics.offline.analyze import level_times_s
+    suffix = f': {health.INPUT}'
+    statuses = [d for d in diagnostics if d.name == health.INPUT or d.name.endswith(suffix)]
+    if not statuses:
+        return None, None
+    if first_answer_ns is None:
+        return level_times_s(statuses, end_ns).stale_s, None
+    split = next((i for i, d in enumerate(statuses) if d.log_time_ns >= first_answer_ns),
+                 len(statuses))
+    start_ns = statuses[split].log_time_ns if split < len(statuses) else end_ns
+    before = level_times_s(statuses[:split], start_ns).stale_s if split else 0.0
+    after = level_times_s(statuses[split:], end_ns).stale_s if split < len(statuses) else 0.0
+    return before, after
+
+
 def format_report(report: RigReport) -> str:
     """The readable summary."""
     lines = [f'gear-kinematics rig: {"PASS" if report.passed else "FAIL"}']
@@ -479,6 +550,10 @@ def format_report(report: RigReport) -> str:
                      f'{report.stats.get("send_lag_max_ms", 0):.0f} ms) and skipped {skipped} '
                      f'of {report.stats.get("samples_planned")} planned samples; the checks are '
                      f'on the {report.stats.get("samples_sent")} it sent')
+    startup_s = report.stats.get('startup_s')
+    if startup_s is not None:
+        lines.append(f'  start-up: {startup_s:.2f} s from the node process start to its first '
+                     'answer (the input is STALE until then by design; not counted below)')
     a = report.analysis
     if a:
         lines.append(f'  recording {report.options["record"]}: {a.get("message_count")} '
@@ -488,5 +563,11 @@ def format_report(report: RigReport) -> str:
                      f'mu_H {a.get("mu_H_min_deg") or 0:.1f} to '
                      f'{a.get("mu_H_max_deg") or 0:.1f} deg; dyad WARN '
                      f'{a.get("dyad_warn_s") or 0:.2f} s, ERROR {a.get("dyad_error_s") or 0:.2f}'
-                     f' s; input STALE {a.get("input_stale_s") or 0:.2f} s')
+                     f' s; input STALE {_seconds(report.stats.get("input_stale_run_s"))} '
+                     'from the first answer on')
     return '\n'.join(lines)
+
+
+def _seconds(value: float | None) -> str:
+    return 'unknown' if value is None else f'{value:.2f} s'
+
