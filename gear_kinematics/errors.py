@@ -60,6 +60,10 @@ class LiveViewError(GearKinematicsError):
     """The live view cannot start (the port is in use, the host cannot be bound)."""
 
 
+class ParameterError(GearKinematicsError):
+    """A node parameter given at start that the node cannot take (one line, its name first)."""
+
+
 class InputMessageError(GearKinematicsError):
     """An input message the node cannot take (malformed CDR, a joint missing, bad lengths)."""
 

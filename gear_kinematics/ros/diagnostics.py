@@ -16,6 +16,7 @@ import statistics
 import time
 from typing import NamedTuple
 
+from gear_kinematics.model.dyad import DyadReport
 from gear_kinematics.model.geometry import Geometry
 from gear_kinematics.presentation import LEVEL_NAMES as LEVEL_NAMES  # indexed by the level
 from gear_kinematics.wire.si import M_PER_MM, RAD_PER_DEG
@@ -263,3 +264,14 @@ class InputWindow:
     def callback_path_median_us(self) -> float | None:
         """Median over the windows so far of each one's callback-path median, us."""
         return statistics.median(self.window_p50s_us) if self.window_p50s_us else None
+
+
+def dyad_note(report: DyadReport) -> str | None:
+    """Why the dyad WARNs on this geometry's stroke (None: it meets gamma_min throughout)."""
+    if report.criterion_met:
+        return None
+    spans = ', '.join(f'{a:.3f}-{b:.3f} s' for a, b in report.violation_intervals_s)
+    return (f'dyad WARN expected: the pair GH {report.g_mm:g} mm, HI {report.h_mm:g} mm '
+            f'misses gamma_min {report.gamma_min_deg:g} deg for '
+            f'{report.violation_time_s:.3f} s of the stroke (t = {spans} after wheel-down; '
+            'Section 3.4); see `gear-kinematics dyad` for the corrective pair')

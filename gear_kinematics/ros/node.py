@@ -39,10 +39,11 @@ from gear_kinematics.errors import (
     InputMessageError,
     Loop,
     one_line,
+    ParameterError,
 )
 from gear_kinematics.model.actuator import ActuatorSample, RateEstimator, StrokeLaw
 from gear_kinematics.model.config import default_config_path, load_geometry
-from gear_kinematics.model.dyad import analyse_dyad, DyadReport
+from gear_kinematics.model.dyad import analyse_dyad
 from gear_kinematics.model.kinematics import d2_mm, ScalarSolution, solve_scalar
 from gear_kinematics.model.topology import MOBILE_JOINTS
 from gear_kinematics.ros import diagnostics as health
@@ -142,7 +143,7 @@ class GearKinematicsNode(Node):
         """
         if self._unknown_parameters and self.get_parameter('strict_parameters').value:
             name, hint = self._unknown_parameters[0]
-            raise parameters.ParameterError(
+            raise ParameterError(
                 f'strict_parameters: unknown parameter {name!r}{hint}')
         self.mode: str = self.get_parameter('mode').value
         self.input_type: str = self.get_parameter('input_type').value
@@ -155,7 +156,7 @@ class GearKinematicsNode(Node):
             raise GearKinematicsError(f'{self.geometry_path}: cannot read: '
                                       f'{one_line(exc)}') from None
         self._limits = health.limits(self.geometry)
-        self._dyad_note = dyad_note(analyse_dyad(self.geometry))
+        self._dyad_note = health.dyad_note(analyse_dyad(self.geometry))
         self.rate_hz = self._float('rate_hz')
         self.frame_id: str = self.get_parameter('frame_id').value
         self.input_timeout_s = self._float('input_timeout_s')
@@ -584,17 +585,6 @@ class GearKinematicsNode(Node):
             self.get_logger().info(f'callback path median {median:.1f} us (median of the '
                                    'diagnostic windows)')
         self._sinks.close()
-
-
-def dyad_note(report: DyadReport) -> str | None:
-    """Why the dyad WARNs on this geometry's stroke (None: it meets gamma_min throughout)."""
-    if report.criterion_met:
-        return None
-    spans = ', '.join(f'{a:.3f}-{b:.3f} s' for a, b in report.violation_intervals_s)
-    return (f'dyad WARN expected: the pair GH {report.g_mm:g} mm, HI {report.h_mm:g} mm '
-            f'misses gamma_min {report.gamma_min_deg:g} deg for '
-            f'{report.violation_time_s:.3f} s of the stroke (t = {spans} after wheel-down; '
-            'Section 3.4); see `gear-kinematics dyad` for the corrective pair')
 
 
 def _taken_by_the_loop(data: bytes) -> None:

@@ -28,7 +28,7 @@ from rcl_interfaces.msg import (
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from gear_kinematics.errors import GearKinematicsError
+from gear_kinematics.errors import GearKinematicsError, ParameterError
 from gear_kinematics.ros.updater import DelayBounds, FrequencyBounds
 from gear_kinematics.wire import topics
 
@@ -62,10 +62,6 @@ CHOICES: dict[str, tuple[str, ...]] = {
 }
 #: Declared by every rclpy node, not by this package.
 _RCLPY_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
-
-
-class ParameterError(GearKinematicsError):
-    """A parameter given at start that the node cannot take (one line, its name first)."""
 
 
 def given_overrides(node_name: str, node_kwargs: dict[str, Any]) -> dict[str, Any]:
