@@ -6,10 +6,30 @@ import argparse
 import sys
 from typing import Any
 
-from gear_kinematics.offline.compare import compare_reference
-from gear_kinematics.offline.figures import write_figures
+from gear_kinematics.model.geometry import Geometry
+from gear_kinematics.offline.compare import compare_reference, Comparison
+from gear_kinematics.offline.figures import RECORDING, REFERENCE, write_figures
 from gear_kinematics.offline.geometry_source import choose_geometry
 from gear_kinematics.offline.reference import is_recording, read_reference, read_reference_bag
+
+
+def load_comparisons(geometry: Geometry, reference: str | None, bag: str | None,
+                     namespace: str | None = None) -> tuple[list[Comparison], list[str]]:
+    """The comparisons of Figures 13-15, and of each whether it is a reference or a recording.
+
+    ``reference`` is a CSV or a recording, ``bag`` a recording; the default joints of compare
+    are B, H and F, those of Figures 13-15.
+    """
+    comparisons, kinds = [], []
+    if reference is not None:
+        table = read_reference(reference, geometry, namespace=namespace)
+        comparisons.append(compare_reference(geometry, table))
+        kinds.append(RECORDING if is_recording(reference) else REFERENCE)
+    if bag is not None:
+        table = read_reference_bag(bag, geometry, namespace=namespace)
+        comparisons.append(compare_reference(geometry, table))
+        kinds.append(RECORDING)
+    return comparisons, kinds
 
 
 def run(args: argparse.Namespace) -> int:
@@ -19,14 +39,8 @@ def run(args: argparse.Namespace) -> int:
         recording = args.reference
     choice = choose_geometry(recording, args.config)
     geometry = choice.geometry
-    tables = []
-    if args.reference is not None:
-        tables.append(read_reference(args.reference, geometry, namespace=args.namespace))
-    if args.bag is not None:
-        tables.append(read_reference_bag(args.bag, geometry, namespace=args.namespace))
-    # The default joints of compare are B, H and F, those of Figures 13-15.
-    comparisons = [compare_reference(geometry, table) for table in tables]
-    for path in write_figures(geometry, args.out, comparisons).paths:
+    comparisons, kinds = load_comparisons(geometry, args.reference, args.bag, args.namespace)
+    for path in write_figures(geometry, args.out, comparisons, kinds).paths:
         print(path)
     if recording is not None:  # stdout stays one figure per line
         print(f'note: geometry: {choice.source}', file=sys.stderr)

@@ -10,7 +10,9 @@ Eq. 38 for a yield. matplotlib is imported only when a plot is asked for.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 import json
+import math
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -24,6 +26,7 @@ from gear_kinematics.model.sensitivity import (
     scaled_sensitivities,
     Sensitivity,
     sensitivity,
+    Station,
     station_sensitivities,
 )
 from gear_kinematics.model.tolerance import (
@@ -53,18 +56,55 @@ def _config_with_tolerances(path: str | None) -> tuple[Config, Tolerances]:
 
 # --- sensitivity -------------------------------------------------------------------------------
 
-def format_sensitivity(name: str, t_s: float | None, sens: Sensitivity) -> str:
-    """One station's table: a row of values, then one row of derivatives per parameter."""
+#: A printed value below this fraction of its row's largest magnitude is rounding noise of
+#: the complex step (an exact zero computed as 1e-15, or -0): it prints as 0.
+NOISE_FRACTION = 1e-12
+#: Stations closer than this (mm of actuator length) are one instant of the stroke.
+_SAME_STATION_MM = 1e-9
+
+
+def denoise(values: Sequence[float]) -> list[float]:
+    """``values`` with every entry below :data:`NOISE_FRACTION` of the largest magnitude as +0."""
+    scale = max((abs(v) for v in values if math.isfinite(v)), default=0.0)
+    return [0.0 if v == 0.0 or abs(v) < NOISE_FRACTION * scale else v for v in values]
+
+
+def _row(label: str, values: Sequence[float], widths: Sequence[int]) -> str:
+    return f'{label:<14}' + ''.join(f'{v:>{w}.5g}' for v, w in zip(denoise(values), widths,
+                                                                  strict=True))
+
+
+def format_sensitivity(name: str, t_s: float | None, sens: Sensitivity,
+                       same: Sequence[str] = ()) -> str:
+    """One station's table: a row of values, then one row of derivatives per parameter.
+
+    ``same`` names the other stations at this very instant, said once instead of a second
+    table. Values below :data:`NOISE_FRACTION` of their row's scale print as 0.
+    """
     when = '' if t_s is None else f't = {t_s:.3f} s, '
-    widths = {q: max(len(q), 10) + 2 for q in QUANTITIES}
+    widths = [max(len(q), 10) + 2 for q in QUANTITIES]
     lines = [f'station {name}: {when}s = {sens.s_mm:.3f} mm '
-             '(derivatives per mm or per degree of the parameter)',
-             f'{"":<14}' + ''.join(f'{q:>{widths[q]}}' for q in QUANTITIES),
-             f'{"value":<14}' + ''.join(f'{sens.value[q]:>{widths[q]}.5g}' for q in QUANTITIES)]
-    for p in PARAMETERS:
-        lines.append(f'{"d/d " + p:<14}' + ''.join(f'{sens.d[q][p]:>{widths[q]}.5g}'
-                                                  for q in QUANTITIES))
+             '(derivatives per mm or per degree of the parameter)']
+    lines += [f'{other} is the same station as {name} ({when}s = {sens.s_mm:.3f} mm): the '
+              'table below is both' for other in same]
+    lines += [f'{"":<14}' + ''.join(f'{q:>{w}}' for q, w in zip(QUANTITIES, widths,
+                                                                 strict=True)),
+              _row('value', [sens.value[q] for q in QUANTITIES], widths)]
+    lines += [_row(f'd/d {p}', [sens.d[q][p] for q in QUANTITIES], widths) for p in PARAMETERS]
     return '\n'.join(lines)
+
+
+def format_stations(found: Sequence[tuple[Station, Sensitivity]]) -> str:
+    """The tables of the critical stations, one per distinct instant of the stroke."""
+    groups: list[tuple[Station, Sensitivity, list[str]]] = []
+    for station, sens in found:
+        for first, _, same in groups:
+            if abs(first.s_mm - station.s_mm) <= _SAME_STATION_MM:
+                same.append(station.name)
+                break
+        else:
+            groups.append((station, sens, []))
+    return '\n\n'.join(format_sensitivity(st.name, st.t_s, se, same) for st, se, same in groups)
 
 
 def _tornado(geometry: Geometry, tolerances: Tolerances | None, sens: Sensitivity,
@@ -99,7 +139,7 @@ def run_sensitivity(args: argparse.Namespace) -> int:
                 {'name': st.name, 's_mm': st.s_mm, 'quantities': se.json_quantities()}
                 for st, se in found]}))
         else:
-            print('\n\n'.join(format_sensitivity(st.name, st.t_s, se) for st, se in found))
+            print(format_stations(found))
         wheel_down = found[0][1]
     if args.plot and wheel_down is not None:
         _tornado(geometry, config.tolerances, wheel_down, args.plot)
@@ -124,6 +164,30 @@ def _fmt(value: float | None, spec: str = '.3f') -> str:
     return 'n/a' if value is None else format(value, spec)
 
 
+_DEAD_CENTRES = {'stretch_margin_mm': 'stretch', 'fold_margin_mm': 'fold'}
+
+
+def _bound_notes(report: ToleranceReport) -> list[str]:
+    """Say so where the first-order bound is past a dead centre that no sample reached."""
+    if report.dead_centres:
+        return []
+    notes = []
+    for key, which in _DEAD_CENTRES.items():
+        low, d = report.worst_case[key]['low'], report.distributions[key]
+        if low > 0.0 or d['min'] is None:
+            continue
+        label, unit = _LABELS[key]
+        mean, std = d['mean'], d['std']
+        far = (f'; 0 is {mean / std:.1f} std below the mean' if mean is not None and std
+               else '')
+        notes.append(
+            f'  note: the worst low of the {label}, {low:.3f} {unit}, is past the {which} dead '
+            f'centre (margin 0), yet no sampled geometry reaches it (the smallest sampled is '
+            f'{d["min"]:.3f} {unit}{far}): the bound needs every parameter at its tolerance '
+            'limit at once, each in its worst direction')
+    return notes
+
+
 def format_tolerance_report(report: ToleranceReport, config_name: str) -> str:
     """The readable summary of a Monte Carlo tolerance analysis."""
     tol = report.tolerances
@@ -142,6 +206,10 @@ def format_tolerance_report(report: ToleranceReport, config_name: str) -> str:
         f'({100 * report.criterion_violations / n:.2f} %); time outside: mean '
         f'{_fmt(vt["mean"])} s, p50 {_fmt(vt["p50"])} s, p99 {_fmt(vt["p99"])} s, '
         f'max {_fmt(vt["max"])} s',
+        '  the fractions above and mean to p99.9 below are of the sampled geometries; worst '
+        'low/high is a first-order bound, not a sample:',
+        '  nominal -+ the sum over the parameters of |dQ/dP| x tolerance of P (the exact '
+        'sensitivities), every parameter at its tolerance limit at once',
         f'  {"quantity":<36}{"nominal":>10}{"mean":>10}{"std":>9}{"p0.1":>10}{"p99.9":>10}'
         f'{"worst low":>11}{"worst high":>11}',
     ]
@@ -152,6 +220,7 @@ def format_tolerance_report(report: ToleranceReport, config_name: str) -> str:
         lines.append(f'  {label + " [" + unit + "]":<36}{_fmt(d["nominal"]):>10}'
                      f'{_fmt(d["mean"]):>10}{_fmt(d["std"]):>9}{_fmt(d["p0_1"]):>10}'
                      f'{_fmt(d["p99_9"]):>10}{w["low"]:>11.3f}{w["high"]:>11.3f}')
+    lines += _bound_notes(report)
     top = sorted(report.contributions.items(), key=lambda kv: -kv[1])[:5]
     lines.append('  variance of the stretch margin (first order), largest shares: '
                  + ', '.join(f'{p} {100 * v:.1f} %' for p, v in top))

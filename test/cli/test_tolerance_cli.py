@@ -8,8 +8,11 @@ exit 2.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
+import math
 from pathlib import Path
+import re
 import subprocess
 import sys
 from typing import Any
@@ -18,10 +21,17 @@ import pytest
 import yaml
 
 import gear_kinematics as gk
-from gear_kinematics.model.config import default_config_path
+from gear_kinematics.cli.tolerance import denoise, format_stations, format_tolerance_report
+from gear_kinematics.model.config import config_from_mapping, default_config_path
 from gear_kinematics.model.dyad import analyse_dyad
-from gear_kinematics.model.sensitivity import PARAMETERS, QUANTITIES, sensitivity
-from gear_kinematics.model.tolerance import JSON_KEYS
+from gear_kinematics.model.sensitivity import (
+    PARAMETERS,
+    QUANTITIES,
+    sensitivity,
+    Station,
+    station_sensitivities,
+)
+from gear_kinematics.model.tolerance import JSON_KEYS, tolerance_analysis
 
 CLI = Path(sys.executable).with_name('gear-kinematics')
 PREFIX = 'gear-kinematics: error: '
@@ -197,3 +207,86 @@ def test_plots_are_written_and_matplotlib_stays_out_otherwise(tmp_path: Path) ->
     check = subprocess.run([sys.executable, '-c', probe], capture_output=True, text=True,
                            timeout=300, check=False)
     assert check.returncode == 0, check.stderr
+
+
+# --- the readable text -------------------------------------------------------------------------
+
+NOISE = re.compile(r'e-1[3-9]')              # rounding noise of an exact zero, printed
+NEGATIVE_ZERO = re.compile(r'(?<!\S)-0(?!\S)')
+
+
+def test_sensitivity_text_prints_each_station_once_without_float_noise() -> None:
+    """Wheel-down is also the max of mu_H, the min of d2 also the min of mu_H: two tables.
+
+    Each repeat is said once; no value prints as 1e-15-style noise or as -0, while the JSON
+    keeps every station and the exact numbers (data, not text).
+    """
+    text = run('sensitivity')
+    assert text.returncode == 0, text.stderr
+    lines = text.stdout.splitlines()
+    assert [line.split(':')[0] for line in lines if line.startswith('station ')] == [
+        'station wheel_down', 'station d2_min']
+    same = [line for line in lines if 'is the same station as' in line]
+    assert [line.split(' (')[0] for line in same] == [
+        'mu_H_max is the same station as wheel_down', 'mu_H_min is the same station as d2_min']
+    assert sum(line.startswith('value') for line in lines) == 2
+    assert sum(line.startswith('d/d ') for line in lines) == 2 * len(PARAMETERS)
+    assert not NOISE.search(text.stdout) and not NEGATIVE_ZERO.search(text.stdout)
+    # d2 is stationary at its minimum: the actuator's pivot A does not move it there.
+    d2_min_table = text.stdout.split('station d2_min')[1]
+    (row,) = [line for line in d2_min_table.splitlines() if line.startswith('d/d A_x_mm')]
+    assert row.split()[2] == '0'
+    stations = json.loads(run('sensitivity', '--json').stdout)['stations']
+    assert len(stations) == 4
+    exact = stations[1]['quantities']['d2_mm']['d']['A_x_mm']
+    assert exact != 0.0 and abs(exact) < 1e-12          # the JSON number is left as computed
+
+
+def test_denoise_zeroes_what_is_below_1e_12_of_the_row() -> None:
+    """Below 1e-12 of the row's largest magnitude is 0 (never -0); the rest is kept as is."""
+    out = denoise([2.5, -1.6e-15, -0.0, 5e-12, -4.0, math.nan])
+    assert out[:5] == [2.5, 0.0, 0.0, 5e-12, -4.0] and math.isnan(out[5])
+    assert math.copysign(1.0, out[1]) == math.copysign(1.0, out[2]) == 1.0
+    assert denoise([-0.0, -0.0]) == [0.0, 0.0]
+    assert [math.copysign(1.0, v) for v in denoise([-0.0, -0.0])] == [1.0, 1.0]
+
+
+def test_distinct_stations_each_get_their_table() -> None:
+    """Stations at different lengths are never merged; each has its own table."""
+    stations = (Station('a', 1.0, TABLE2.s_at(1.0)), Station('b', 2.0, TABLE2.s_at(2.0)))
+    text = format_stations(station_sensitivities(TABLE2, stations))
+    assert text.count('station a:') == text.count('station b:') == 1
+    assert 'same station' not in text
+
+
+def test_tolerance_text_says_what_worst_low_is() -> None:
+    """The first-order worst low (-0.80 mm) beside 0 sampled dead centres is explained.
+
+    The fractions and distributions are of the samples; worst low/high is the first-order
+    bound from the sensitivities, said between the fractions and the table, and where the
+    bound is past a dead centre that no sample reached a note says why both hold.
+    """
+    result = run('tolerance', '--samples', '400', '--stations', '40')
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    dead = next(i for i, line in enumerate(lines) if 'dyad at or past a dead centre: 0' in line)
+    header = next(i for i, line in enumerate(lines) if line.split()[:1] == ['quantity'])
+    between = ' '.join(lines[dead:header])
+    assert 'worst low/high is a first-order bound, not a sample' in between
+    assert 'sum over the parameters of |dQ/dP| x tolerance of P' in between
+    low = json.loads(run('tolerance', '--samples', '400', '--stations', '40', '--json').stdout
+                     )['worst_case']['stretch_margin_mm']['low']
+    assert low < 0.0
+    (note,) = [line for line in lines if line.strip().startswith('note:')]
+    assert f'{low:.3f} mm' in note and 'no sampled geometry reaches it' in note
+    assert 'every parameter at its tolerance limit at once' in note
+
+
+def test_no_worst_low_note_when_samples_do_reach_a_dead_centre() -> None:
+    """With sampled dead centres the two lines agree: no note is added."""
+    config = config_from_mapping(TOLERANCES_MAPPING)
+    report = tolerance_analysis(config.geometry, config.tolerances, samples=200, seed=0,
+                                stations=20)
+    assert 'note:' in format_tolerance_report(report, 'gear.yaml')
+    reached = dataclasses.replace(report, dead_centres=1)
+    assert 'note:' not in format_tolerance_report(reached, 'gear.yaml')
