@@ -26,9 +26,9 @@ from mcap.records import Metadata
 import yaml
 
 from gear_kinematics.bag import metadata as meta
-from gear_kinematics.bag.reader import bag_files, RecordSink, stream_records
+from gear_kinematics.bag.reader import bag_files, read_file, RecordSink
 from gear_kinematics.bag.writer import Attachment
-from gear_kinematics.errors import BagError, one_line
+from gear_kinematics.errors import BagError
 
 VERSION_KEY = 'gear_kinematics.version'
 GEOMETRY_SHA256_KEY = 'gear_kinematics.geometry_sha256'
@@ -122,7 +122,7 @@ class Provenance:
 
 
 class _Collector(RecordSink):
-    """Keeps the metadata and attachment records of a streaming walk."""
+    """Keeps the metadata and attachment records of a file (no messages are read for it)."""
 
     def __init__(self) -> None:
         self.metadata_records: list[Metadata] = []
@@ -133,29 +133,6 @@ class _Collector(RecordSink):
 
     def attachment(self, attachment: AttachmentRecord) -> None:
         self.attachments.append(attachment)
-
-
-def _file_records(path: Path) -> _Collector:
-    """Metadata and attachments of one file: through the summary, else by streaming."""
-    from mcap.reader import SeekingReader
-
-    collected = _Collector()
-    try:
-        with open(path, 'rb') as stream:
-            try:
-                reader = SeekingReader(stream)
-                summary = reader.get_summary()
-                if summary is not None:
-                    collected.metadata_records = list(reader.iter_metadata())
-                    collected.attachments = list(reader.iter_attachments())
-                    return collected
-            except Exception:  # a missing footer or a damaged summary: mcap raises assorted
-                pass
-            collected = _Collector()
-            stream_records(stream, path.stat().st_size, collected)
-    except OSError as exc:
-        raise BagError(f'cannot read {path}: {one_line(exc)}') from None
-    return collected
 
 
 def _yaml_custom_data(text: str) -> dict[str, str]:
@@ -199,7 +176,7 @@ def read_provenance(path: str | os.PathLike[str]) -> Provenance:
     geometry: bytes | None = None
     source: str | None = None
     for file in files:
-        records = _file_records(file)
+        _, records = read_file(file, _Collector, messages=False)
         if not custom:
             for record in records.metadata_records:
                 if record.name == meta.ROSBAG2_METADATA:

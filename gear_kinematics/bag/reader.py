@@ -2,12 +2,14 @@
 
 :func:`bag_files` turns what a user names (a rosbag2 directory, its ``metadata.yaml``, or a
 bare ``.mcap`` file) into the list of ``.mcap`` files, honouring ``metadata.yaml``.
-:func:`read_file` walks one file and feeds a :class:`RecordSink`: through the summary's chunk
-index when the file is complete, else by streaming the data section record by record up to
-the first record that cannot be read (a recording that was killed, cut, or zero-filled by a
-power loss). Chunks are decompressed and CRC-checked here and the records inside them parsed
-with mcap's public record classes; messages are handed on in batches (a chunk's worth), as
-offsets into the decompressed buffer, so a reader of a million messages pays a few numpy
+:func:`read_file` walks one file and feeds a :class:`RecordSink`: through the summary (mcap's
+``SeekingReader``) when the file is complete, else by streaming the data section record by
+record up to the first record that cannot be read (a recording that was killed, cut, or
+zero-filled by a power loss, or a chunk that fails its CRC). mcap parses every record
+(``StreamReader``) and decompresses and CRC-checks every chunk; what is done here is what
+mcap does not do: finding where a torn file stops being whole (mcap's stream reader reads a
+cut record short without noticing), and handing a chunk's messages on as one batch of offsets
+into mcap's decompressed buffer, so a reader of a million messages pays a few numpy
 operations per chunk rather than Python objects per message (:meth:`MessageBatch.heads`).
 :func:`stream_records` is the streaming walk alone, which ``recover`` uses.
 """
@@ -21,11 +23,12 @@ import os
 from pathlib import Path
 import struct
 from typing import Any, BinaryIO, TypeVar
-import zlib
 
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
-from mcap.records import Attachment, Channel, Chunk, Header, Message, Metadata, Schema
+from mcap.reader import SeekingReader
+from mcap.records import Attachment, Channel, Chunk, Header, McapRecord, Message, Metadata, Schema
+from mcap.stream_reader import CRCValidationError, get_chunk_data_stream, StreamReader
 import numpy as np
 import numpy.typing as npt
 
@@ -39,6 +42,11 @@ MCAP_MAGIC = b'\x89MCAP0\r\n'
 _RECORD_HEAD = struct.Struct('<BQ')
 _KNOWN_OPCODES = frozenset(int(op) for op in Opcode)
 _OP_PRIVATE = 0x80  # opcodes from here on are application records: skipped
+# What a sink is fed; indexes and statistics in the data section are left unparsed (a message
+# index costs a Python tuple per message) and rebuilt by whoever needs them.
+_FED = frozenset((Opcode.HEADER, Opcode.SCHEMA, Opcode.CHANNEL, Opcode.CHUNK, Opcode.METADATA,
+                  Opcode.ATTACHMENT))
+_COMPRESSIONS = ('', 'zstd', 'lz4')  # mcap reads any other name as uncompressed
 _MESSAGE_HEAD = 22  # channel id u16, sequence u32, log time u64, publish time u64
 _LOOSE_BYTES = 1 << 22  # messages outside chunks are batched up to this many bytes
 
@@ -180,7 +188,8 @@ class RecordSink:
 
     Schemas and channels always arrive before the messages that use them, and may arrive
     more than once (from the summary and again from the chunks). Metadata and attachments
-    come only from a streaming walk (they are never inside chunks).
+    come from a streaming walk, or through the summary when no messages are read
+    (``read_file(..., messages=False)``); they are never inside chunks.
     """
 
     def header(self, header: Header) -> None:
@@ -204,41 +213,53 @@ class RecordSink:
 
 # --- the walker ---------------------------------------------------------------------------
 
-def _parse(parser: Callable[[ReadDataStream], Any], body: bytes | memoryview, what: str) -> Any:
+def _parse(record: bytes | memoryview) -> McapRecord:
+    """One whole record (opcode, length, body), parsed by mcap's stream reader on its own.
+
+    On its own, so that a damaged record cannot make mcap read on into the next one.
+    """
     try:
-        return parser(ReadDataStream(io.BytesIO(body)))
+        return next(StreamReader(io.BytesIO(record), skip_magic=True, emit_chunks=True,
+                                 record_size_limit=None).records)
     except Exception as exc:  # mcap raises assorted errors on a damaged record
+        what = Opcode(record[0]).name.lower()
         raise CorruptRecordError(f'{what} record: {one_line(exc)}') from None
 
 
+def _feed(record: McapRecord, sink: RecordSink) -> None:
+    if isinstance(record, Chunk):
+        _walk_chunk(record, sink)
+    elif isinstance(record, Schema):
+        sink.schema(record)
+    elif isinstance(record, Channel):
+        sink.channel(record)
+    elif isinstance(record, Header):
+        sink.header(record)
+    elif isinstance(record, Metadata):
+        sink.metadata(record)
+    elif isinstance(record, Attachment):
+        sink.attachment(record)
+
+
 def _decompress(chunk: Chunk) -> bytes:
-    """The decompressed, CRC-checked records of a chunk."""
+    """The records of a chunk, decompressed and CRC-checked by mcap."""
+    if chunk.compression not in _COMPRESSIONS:
+        raise CorruptRecordError(f'unsupported chunk compression {chunk.compression!r}')
     try:
-        if chunk.compression == '':
-            records = chunk.data
-        elif chunk.compression == 'zstd':
-            import zstandard
-            records = zstandard.ZstdDecompressor().decompress(
-                chunk.data, max_output_size=chunk.uncompressed_size)
-        elif chunk.compression == 'lz4':
-            import lz4.frame  # type: ignore[import-untyped]
-            records = bytes(lz4.frame.decompress(chunk.data))
-        else:
-            raise CorruptRecordError(f'unsupported chunk compression {chunk.compression!r}')
-    except CorruptRecordError:
-        raise
+        stream, size = get_chunk_data_stream(chunk, validate_crc=True)
+        records = stream.read(size)
+    except CRCValidationError:
+        raise CorruptRecordError('chunk CRC mismatch') from None
     except Exception as exc:  # zstd and lz4 raise their own error types on bad data
         raise CorruptRecordError(f'chunk cannot be decompressed: {one_line(exc)}') from None
     if len(records) != chunk.uncompressed_size:
         raise CorruptRecordError(f'chunk decompressed to {len(records)} bytes, expected '
                                  f'{chunk.uncompressed_size}')
-    if chunk.uncompressed_crc and zlib.crc32(records) != chunk.uncompressed_crc:
-        raise CorruptRecordError('chunk CRC mismatch')
     return records
 
 
-def walk_chunk(body: bytes | memoryview, sink: RecordSink) -> int:
-    """Feed the records of one chunk record's ``body``; the number of messages in it.
+def _walk_chunk(chunk: Chunk, sink: RecordSink) -> int:
+    """Feed the records of one chunk; the number of messages in it.
 
     The per-message work is one head unpack and two appends: everything else about the
     messages is read later by the sink, for all of them at once.
@@ -248,7 +269,7 @@ def walk_chunk(body: bytes | memoryview, sink: RecordSink) -> int:
     CorruptRecordError
         If the chunk cannot be decompressed, fails its CRC, or a record in it is cut short.
     """
-    buffer = _decompress(_parse(Chunk.read, body, 'chunk'))
+    buffer = _decompress(chunk)
     batch = MessageBatch(buffer)
     bodies, lengths = batch.body, batch.length
     head = _RECORD_HEAD.unpack_from
@@ -258,14 +279,12 @@ def walk_chunk(body: bytes | memoryview, sink: RecordSink) -> int:
         while pos < end:
             opcode, length = head(buffer, pos)
             start = pos + _RECORD_HEAD.size
-            pos = start + length
+            at, pos = pos, start + length
             if opcode == Opcode.MESSAGE:
                 bodies.append(start)
                 lengths.append(length)
-            elif opcode == Opcode.SCHEMA:
-                sink.schema(_parse(Schema.read, view[start:pos], 'schema'))
-            elif opcode == Opcode.CHANNEL:
-                sink.channel(_parse(Channel.read, view[start:pos], 'channel'))
+            elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL) and pos <= end:
+                _feed(_parse(view[at:pos]), sink)
     except struct.error:
         raise CorruptRecordError('a record inside a chunk is cut short') from None
     if pos != end:
@@ -275,8 +294,11 @@ def walk_chunk(body: bytes | memoryview, sink: RecordSink) -> int:
     return len(bodies)
 
 
-def read_indexed(stream: BinaryIO, sink: RecordSink) -> bool:
-    """Read every chunk through the summary; False if the file has no usable summary.
+def _read_indexed(stream: BinaryIO, sink: RecordSink, messages: bool) -> bool:
+    """Read through the summary; False if the file has no usable summary.
+
+    With ``messages``, every chunk the chunk index names; without, the metadata and
+    attachments the summary indexes, and no chunk.
 
     Raises
     ------
@@ -284,13 +306,18 @@ def read_indexed(stream: BinaryIO, sink: RecordSink) -> bool:
         If a chunk the index points to cannot be read, or the messages read are not as many
         as the summary's statistics count (messages outside chunks, say).
     """
-    from mcap.reader import SeekingReader
-
     try:
         stream.seek(0)
-        summary = SeekingReader(stream).get_summary()
+        reader = SeekingReader(stream)
+        summary = reader.get_summary()
+        extras = ([*reader.iter_metadata(), *reader.iter_attachments()]
+                  if summary is not None and not messages else [])
     except Exception:  # a missing footer or a damaged summary: mcap raises assorted errors
         return False
+    if summary is not None and not messages:
+        for extra in extras:
+            _feed(extra, sink)
+        return True
     if summary is None or not summary.chunk_indexes:
         return False
     for schema in summary.schemas.values():
@@ -304,7 +331,9 @@ def read_indexed(stream: BinaryIO, sink: RecordSink) -> bool:
         if len(record) != index.chunk_length or record[0] != Opcode.CHUNK:
             raise CorruptRecordError('a chunk index points past the end of the file or at '
                                      'no chunk')
-        read += walk_chunk(memoryview(record)[_RECORD_HEAD.size:], sink)
+        chunk = _parse(record)
+        assert isinstance(chunk, Chunk)  # the opcode says so
+        read += _walk_chunk(chunk, sink)
     stats = summary.statistics
     if stats is not None and stats.message_count != read:
         raise CorruptRecordError(f'{read} messages in the chunks, the statistics count '
@@ -363,7 +392,8 @@ def stream_records(stream: BinaryIO, size: int, sink: RecordSink) -> tuple[bool,
                     flush_loose()
             else:
                 flush_loose()
-                _dispatch(opcode, body, sink)
+                if opcode in _FED:
+                    _feed(_parse(head + body), sink)
             pos = end
     except CorruptRecordError:
         pass  # the first unreadable record ends what can be used
@@ -371,30 +401,14 @@ def stream_records(stream: BinaryIO, size: int, sink: RecordSink) -> tuple[bool,
     return complete, pos
 
 
-def _dispatch(opcode: int, body: bytes, sink: RecordSink) -> None:
-    if opcode == Opcode.CHUNK:
-        walk_chunk(body, sink)
-    elif opcode == Opcode.SCHEMA:
-        sink.schema(_parse(Schema.read, body, 'schema'))
-    elif opcode == Opcode.CHANNEL:
-        sink.channel(_parse(Channel.read, body, 'channel'))
-    elif opcode == Opcode.HEADER:
-        sink.header(_parse(Header.read, body, 'header'))
-    elif opcode == Opcode.METADATA:
-        sink.metadata(_parse(Metadata.read, body, 'metadata'))
-    elif opcode == Opcode.ATTACHMENT:
-        sink.attachment(_parse(Attachment.read, body, 'attachment'))
-    # Indexes and statistics in the data section are rebuilt by whoever needs them.
-
-
 @dataclass(frozen=True)
 class FileRead:
     """How one ``.mcap`` file was read.
 
-    ``mode`` is :data:`READ_INDEXED` (through the summary's chunk index) or
-    :data:`READ_STREAMING` (record by record, because the summary was missing or unusable);
-    ``complete`` is False when streaming stopped at an unreadable record before the end of
-    the data section, whose ``unreadable_bytes`` were then ignored.
+    ``mode`` is :data:`READ_INDEXED` (through the summary) or :data:`READ_STREAMING` (record
+    by record, because the summary was missing or unusable); ``complete`` is False when
+    streaming stopped at an unreadable record before the end of the data section, whose
+    ``unreadable_bytes`` were then ignored.
     """
 
     path: str
@@ -404,11 +418,23 @@ class FileRead:
     reason: str | None  # why the indexed read was not used, or None
 
 
-def read_file(path: Path, make_sink: Callable[[], _S]) -> tuple[FileRead, _S]:
+def read_file(path: Path, make_sink: Callable[[], _S], *,
+              messages: bool = True) -> tuple[FileRead, _S]:
     """Walk one ``.mcap`` file into a sink made by ``make_sink``: indexed, else streamed.
 
     If the indexed read fails part way, a new sink is made and the file streamed from the
     start, so nothing of the failed read is kept.
+
+    Parameters
+    ----------
+    path : Path
+        The ``.mcap`` file.
+    make_sink : callable
+        Makes an empty sink.
+    messages : bool
+        False when the sink wants no messages: an indexed read then feeds only the metadata
+        and attachments the summary indexes, and reads no chunk (a streaming read feeds
+        every record still).
 
     Raises
     ------
@@ -420,7 +446,7 @@ def read_file(path: Path, make_sink: Callable[[], _S]) -> tuple[FileRead, _S]:
         with open(path, 'rb') as stream:
             sink = make_sink()
             try:
-                if read_indexed(stream, sink):
+                if _read_indexed(stream, sink, messages):
                     return FileRead(str(path), READ_INDEXED, True, 0, None), sink
                 reason = 'the file has no usable summary (a crashed or cut recording?)'
             except CorruptRecordError as exc:

@@ -1,7 +1,9 @@
 """bag/reader: the one bag-folder resolver and the one record walker.
 
 Files are written by mcap's own Writer; what the walker finds is compared with mcap's own
-readers (the indexed ``make_reader`` and the ``StreamReader``), which share no code with it.
+readers (the indexed ``make_reader`` and the ``StreamReader``). The walker's own parts are
+where a torn file stops being whole and what a chunk that fails its CRC ends; those are
+checked against offsets taken from the file's summary.
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ from pathlib import Path
 import struct
 
 from mcap.reader import make_reader
-from mcap.records import Channel, Message, Metadata, Schema
+from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 import pytest
@@ -34,7 +36,7 @@ T0_NS = 1_760_000_000_000_000_000
 def write_mcap(path: Path, count: int = 300, *, chunk_size: int = 2048,
                compression: CompressionType = CompressionType.ZSTD,
                private_record: bool = False) -> Path:
-    """Two channels, ``count`` messages each, payloads of varying length; a metadata record."""
+    """Two channels, ``count`` messages each, payloads of varying length; metadata, attachment."""
     with open(path, 'wb') as stream:
         writer = Writer(stream, chunk_size=chunk_size, compression=compression,
                         use_chunking=chunk_size > 0)
@@ -42,6 +44,7 @@ def write_mcap(path: Path, count: int = 300, *, chunk_size: int = 2048,
         schema = writer.register_schema('std_msgs/msg/String', 'ros2msg', b'string data')
         channels = [writer.register_channel(topic, 'cdr', schema) for topic in ('/a', '/b')]
         writer.add_metadata('note', {'k': 'v'})
+        writer.add_attachment(T0_NS, T0_NS, 'rig.txt', 'text/plain', b'bench rig 3')
         if private_record:  # an application record (opcode >= 0x80): readers skip it
             stream.write(struct.pack('<BQ', 0x81, 3) + b'xyz')
         for k in range(count):
@@ -60,6 +63,7 @@ class Collect(RecordSink):
         self.channels: list[Channel] = []
         self.messages_: list[Message] = []
         self.metadata_: list[Metadata] = []
+        self.attachments: list[Attachment] = []
         self.heads: list[tuple[int, int, int]] = []
 
     def schema(self, schema: Schema) -> None:
@@ -79,6 +83,9 @@ class Collect(RecordSink):
 
     def metadata(self, metadata: Metadata) -> None:
         self.metadata_.append(metadata)
+
+    def attachment(self, attachment: Attachment) -> None:
+        self.attachments.append(attachment)
 
 
 def mcap_messages(path: Path) -> list[tuple[int, int, int, int, bytes]]:
@@ -105,26 +112,120 @@ def test_indexed_read_gives_what_mcap_reads(tmp_path: Path,
     assert list(dict.fromkeys(c.topic for c in sink.channels)) == ['/a', '/b']
 
 
+def messages_before_error(path: Path) -> list[Message]:
+    """The messages mcap's StreamReader (CRCs checked) yields before its first error."""
+    out = []
+    with open(path, 'rb') as stream:
+        try:
+            for record in StreamReader(stream, validate_crcs=True).records:
+                if isinstance(record, Message):
+                    out.append(record)
+        except Exception:  # the cut, the zeros or the chunk that fails
+            pass
+    return out
+
+
+def chunk_starts(path: Path) -> list[int]:
+    """Where each chunk record begins, from the file's summary."""
+    with open(path, 'rb') as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None
+    return sorted(c.chunk_start_offset for c in summary.chunk_indexes)
+
+
+def spoil_crc(path: Path, chunk_start: int) -> None:
+    """Change the stored CRC of the chunk at ``chunk_start``; its data stay intact."""
+    data = bytearray(path.read_bytes())
+    data[chunk_start + 9 + 24] ^= 0xFF  # head, start and end time, uncompressed size: the CRC
+    path.write_bytes(bytes(data))
+
+
 def test_streaming_a_torn_file_gives_what_mcaps_stream_reader_gets(tmp_path: Path) -> None:
     """Cut in the middle: the same messages as mcap's StreamReader before its error."""
     path = write_mcap(tmp_path / 'x.mcap', private_record=True)
     data = path.read_bytes()
     cut = tmp_path / 'cut.mcap'
     cut.write_bytes(data[:int(0.55 * len(data))])
-    expected = []
-    with open(cut, 'rb') as stream:
-        try:
-            for record in StreamReader(stream, validate_crcs=True).records:
-                if isinstance(record, Message):
-                    expected.append(record)
-        except Exception:  # the cut
-            pass
+    expected = messages_before_error(cut)
     read, sink = read_file(cut, Collect)
     assert read.mode == READ_STREAMING and read.complete is False
     assert 'no usable summary' in (read.reason or '')
     assert 0 < read.unreadable_bytes < 2048 + 1024
     assert fields(sink.messages_) == fields(expected) and expected
     assert [m.name for m in sink.metadata_] == ['note']     # the private record was skipped
+
+
+def test_cut_in_a_record_head_or_at_a_record_boundary(tmp_path: Path) -> None:
+    """A cut inside a record's head ignores just those bytes; one between records, none."""
+    path = write_mcap(tmp_path / 'x.mcap')
+    data = path.read_bytes()
+    start = chunk_starts(path)[3]
+    for cut_at, unreadable in ((start + 4, 4), (start, 0)):
+        cut = tmp_path / f'cut_{cut_at}.mcap'
+        cut.write_bytes(data[:cut_at])
+        read, sink = read_file(cut, Collect)
+        assert (read.mode, read.complete, read.unreadable_bytes) == (READ_STREAMING, False,
+                                                                     unreadable)
+        assert fields(sink.messages_) == fields(messages_before_error(cut))
+
+
+@pytest.mark.parametrize('compression', [CompressionType.ZSTD, CompressionType.NONE])
+def test_a_chunk_failing_its_crc_ends_the_read_at_its_start(tmp_path: Path,
+                                                            compression: CompressionType) -> None:
+    """The indexed read fails naming the CRC; streaming keeps every chunk before that one."""
+    path = write_mcap(tmp_path / 'x.mcap', compression=compression)
+    starts = chunk_starts(path)
+    bad = starts[len(starts) // 2]
+    spoil_crc(path, bad)
+    read, sink = read_file(path, Collect)
+    assert (read.mode, read.complete) == (READ_STREAMING, False)
+    assert read.reason == 'the indexed read failed (chunk CRC mismatch)'
+    assert read.unreadable_bytes == path.stat().st_size - bad
+    expected = messages_before_error(path)
+    assert fields(sink.messages_) == fields(expected)
+    assert 0 < len(expected) < len(mcap_messages(write_mcap(tmp_path / 'whole.mcap')))
+
+
+def test_zero_filled_tail_of_a_chunked_file(tmp_path: Path) -> None:
+    """Zeros from inside a chunk (the size kept, as after a power loss) drop that chunk.
+
+    It no longer decompresses or matches its CRC, so the read stops at its start; zeros that
+    begin at a record boundary stop the read there.
+    """
+    path = write_mcap(tmp_path / 'x.mcap')
+    data = path.read_bytes()
+    starts = chunk_starts(path)
+    bad = starts[len(starts) // 2]
+    for zeros_from in (bad + 100, bad):
+        torn = tmp_path / f'zeros_{zeros_from}.mcap'
+        torn.write_bytes(data[:zeros_from] + bytes(len(data) - zeros_from))
+        read, sink = read_file(torn, Collect)
+        assert (read.mode, read.complete, read.unreadable_bytes) == (READ_STREAMING, False,
+                                                                     len(data) - bad)
+        expected = messages_before_error(torn)
+        assert fields(sink.messages_) == fields(expected) and expected
+
+
+def test_metadata_and_attachments_without_messages_read_no_chunk(tmp_path: Path) -> None:
+    """messages=False: through the summary's indexes, so a chunk failing its CRC is not met.
+
+    Without a summary the file is streamed as for messages, up to the first unreadable record.
+    """
+    path = write_mcap(tmp_path / 'x.mcap')
+    spoil_crc(path, chunk_starts(path)[1])
+    read, sink = read_file(path, Collect, messages=False)
+    assert (read.mode, read.complete, read.reason) == (READ_INDEXED, True, None)
+    assert sink.messages_ == [] and sink.channels == []
+    assert [m.name for m in sink.metadata_] == ['note']
+    assert [(a.name, a.data) for a in sink.attachments] == [('rig.txt', b'bench rig 3')]
+    data = path.read_bytes()
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(data[:int(0.55 * len(data))])
+    read, sink = read_file(cut, Collect, messages=False)
+    assert (read.mode, read.complete) == (READ_STREAMING, False)
+    assert [m.name for m in sink.metadata_] == ['note']
+    assert [(a.name, a.data) for a in sink.attachments] == [('rig.txt', b'bench rig 3')]
+    assert fields(sink.messages_) == fields(messages_before_error(cut))
 
 
 def test_zero_filled_tail_and_unchunked_records(tmp_path: Path) -> None:

@@ -6,9 +6,12 @@ and recovered; the result is read back by mcap's indexed reader and by rosbags.
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 from mcap.reader import make_reader
+from mcap.records import Message
+from mcap.stream_reader import CRCValidationError, StreamReader
 from mcap.writer import CompressionType, Writer
 from rosbags.highlevel import AnyReader
 import yaml
@@ -77,3 +80,32 @@ def test_recover_reads_the_files_metadata_yaml_names(tmp_path: Path) -> None:
     assert [f.path.name for f in recovery.files] == ['foreign.mcap']
     assert recovery.files[0].was_complete and recovery.message_count == 20
     assert (bag / 'other.mcap').read_bytes() == b'not touched'
+
+
+def test_a_chunk_failing_its_crc_is_where_recovery_stops(tmp_path: Path) -> None:
+    """A complete file with one chunk whose CRC fails: the chunks before it are kept.
+
+    The file is discarded from that chunk's first byte on; what is kept is what mcap's own
+    stream reader, checking CRCs, yields before it meets the chunk.
+    """
+    bag = tmp_path / 'bag'
+    path = foreign_bag(bag)
+    with open(path, 'rb') as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None
+    starts = sorted(c.chunk_start_offset for c in summary.chunk_indexes)
+    bad = starts[len(starts) // 2]
+    data = bytearray(path.read_bytes())
+    data[bad + 9 + 24] ^= 0xFF  # head, start and end time, uncompressed size: the stored CRC
+    path.write_bytes(bytes(data))
+    before = []
+    with open(path, 'rb') as stream, contextlib.suppress(CRCValidationError):
+        for record in StreamReader(stream, validate_crcs=True).records:
+            if isinstance(record, Message):
+                before.append((record.log_time, record.data))
+    recovery = recover(bag)
+    (f,) = recovery.files
+    assert not f.was_complete and (f.readable_bytes, f.discarded_bytes) == (bad, len(data) - bad)
+    with open(path, 'rb') as stream:
+        got = [(m.log_time, m.data) for _, _, m in make_reader(stream).iter_messages()]
+    assert got == before and 0 < len(got) == recovery.message_count
