@@ -28,6 +28,9 @@ INPUT = 'Actuator input'
 TRANSMISSION_B = 'Transmission angle at B'
 RECORDER = 'Recorder'
 OVERRUN = 'Input overrun'
+GEAR_TRANSIT = 'Gear transit'
+GEAR_COMMAND = 'Gear command'
+FAULT_INJECTION = 'Fault injection'
 
 
 class Status(NamedTuple):
@@ -174,6 +177,60 @@ def stale_input_status(geometry: Geometry, age_s: float | None, timeout_s: float
     return Status(INPUT, STALE, message, (
         ('stroke_min_m', _fmt(lo * M_PER_MM)), ('stroke_max_m', _fmt(hi * M_PER_MM)),
         (GEAR_POSITION_KEY, FAULT)))
+
+
+#: The lever's commands (gear/command).
+LEVER_COMMANDS = (UP, DOWN)
+
+
+def transit_status(command: str, position: str | None, elapsed_s: float, timeout_s: float,
+                   *, disagree: bool, left: bool) -> Status:
+    """The transit monitor: OK while the gear agrees or is within its time, else ERROR.
+
+    ``elapsed_s`` is the time since the command (``left``: since the gear left the
+    commanded position with no new command), or, once it agrees, the transit's time.
+    """
+    shown = position or 'no position yet'
+    values = (('command', command), ('position', position or ''),
+              ('transit_elapsed_s', _fmt(elapsed_s)), ('transit_timeout_s', _fmt(timeout_s)))
+    if position == command:
+        return Status(GEAR_TRANSIT, OK, f'commanded {command}, {shown} (transit '
+                      f'{elapsed_s:.1f} s, limit {timeout_s:.1f} s)', values)
+    if left:
+        return Status(GEAR_TRANSIT, ERROR, f'disagree: commanded {command}, {shown} for '
+                      f'{elapsed_s:.1f} s after leaving {command} with no new command',
+                      values)
+    head = 'disagree: ' if disagree else ''
+    return Status(GEAR_TRANSIT, ERROR if disagree else OK, f'{head}commanded {command}, '
+                  f'{shown} for {elapsed_s:.1f} s (limit {timeout_s:.1f} s)', values)
+
+
+def command_status(command: str | None, rejected: str | None = None) -> Status:
+    """The lever: OK naming the last command, ERROR naming a string that is no command.
+
+    ``command`` is the last valid one (None: none yet); ``rejected`` a string just received
+    that is neither UP nor DOWN, ignored.
+    """
+    values = (('command', command or ''),)
+    if rejected is None:
+        return Status(GEAR_COMMAND, OK, f'lever {command}', values)
+    kept = f'; still commanded {command}' if command else ''
+    return Status(GEAR_COMMAND, ERROR, f'lever command {rejected!r} ignored: expected '
+                  f'{" or ".join(LEVER_COMMANDS)}{kept}', values + (('rejected', rejected),))
+
+
+def fault_status(jam_at_mm: float | None, rate_scale: float) -> Status:
+    """Fault injection: OK with none, else WARN naming each active fault with its value."""
+    values = (('fault.jam_at_mm', _fmt(jam_at_mm or 0.0)),
+              ('fault.rate_scale', _fmt(rate_scale)))
+    faults = []
+    if jam_at_mm is not None:
+        faults.append(f'fault.jam_at_mm = {jam_at_mm:g} mm')
+    if rate_scale != 1.0:
+        faults.append(f'fault.rate_scale = {rate_scale:g}')
+    if not faults:
+        return Status(FAULT_INJECTION, OK, 'no fault injected', values)
+    return Status(FAULT_INJECTION, WARN, f'fault injected: {", ".join(faults)}', values)
 
 
 def overrun_status(*, window_s: float, received: int, processed: int, busy_s: float,

@@ -29,6 +29,7 @@ if TYPE_CHECKING:
 #: The types of the node's topics (:mod:`gear_kinematics.wire.topics`).
 FLOAT64 = 'std_msgs/msg/Float64'
 STRING = 'std_msgs/msg/String'
+BOOL = 'std_msgs/msg/Bool'
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 MULTI_DOF_JOINT_TRAJECTORY = 'trajectory_msgs/msg/MultiDOFJointTrajectory'
 MARKER_ARRAY = 'visualization_msgs/msg/MarkerArray'

@@ -12,6 +12,10 @@ JOINTS = 'mechanism/joints'
 MARKERS = 'mechanism/markers'
 DIAGNOSTICS = '/diagnostics'
 GEAR_POSITION = 'gear/position'
+#: The cockpit lever (command and subscribe modes): std_msgs/String UP or DOWN.
+GEAR_COMMAND = 'gear/command'
+#: The transit monitor's disagree (std_msgs/Bool, latched): the position does not follow.
+GEAR_DISAGREE = 'gear/disagree'
 
 
 def same_topic(recorded: str, name: str) -> bool:
