@@ -111,6 +111,12 @@ def test_no_private_api_of_the_libraries_nor_process_wide_switches():
     """None of these remain anywhere in the package."""
     for path in MODULES:
         text = path.read_text()
-        for banned in ('_parameter_overrides', 'setswitchinterval', 'breakup_chunk',
+        for banned in ('_parameter_overrides', 'setswitchinterval', '._parameters',
                        'getsize_cdr_to_ros1'):
             assert banned not in text, f'{_where(path)}: {banned}'
+
+
+def test_rclpy_wait_set_used_in_one_place():
+    """rclpy has no public wait set: the one use of its implementation is the input loop."""
+    users = [_where(path) for path in MODULES if 'rclpy_implementation' in path.read_text()]
+    assert users == ['ros/input_loop.py']
