@@ -145,8 +145,8 @@ def build_parser() -> argparse.ArgumentParser:
     dyad.set_defaults(func=_cmd_dyad)
 
     # One module of cli/ per further command, each with register(commands, config_help).
-    from gear_kinematics.cli import analyze, compare, plot, recover, rig
-    for command in (compare, plot, analyze, recover, rig, tolerance):
+    from gear_kinematics.cli import analyze, compare, loads, plot, recover, rig
+    for command in (compare, plot, analyze, recover, rig, tolerance, loads):
         command.register(sub, config_help)
     return parser
 

@@ -2,7 +2,9 @@
 
 Every error is a :class:`ConfigError` with one line that names the file, the key and the
 value, or the station at which the mechanism stops assembling. The optional ``tolerances``
-section (msg_configs/landing_gear_tolerances.yaml) is validated with the rest.
+section (msg_configs/landing_gear_tolerances.yaml) and the optional ``loads`` section
+(msg_configs/landing_gear_loads.yaml: masses, gravity and point forces, see
+:mod:`gear_kinematics.model.loads`) are validated with the rest.
 
 The file is YAML 1.2 (ruamel.yaml's safe, pure-Python loader), read strictly: a key given
 twice in one mapping is an error naming both lines, ``1e308`` is a number, and a number
@@ -27,8 +29,10 @@ from ruamel.yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 from gear_kinematics.errors import ConfigError
 from gear_kinematics.model.geometry import BRANCH_SIGN, Geometry
 from gear_kinematics.model.kinematics import d2_mm, REASON_ABC
+from gear_kinematics.model.loads import BlockMass, LinkMass, Loads, STANDARD_GRAVITY_M_S2
 from gear_kinematics.model.sensitivity import parameter_values, PARAMETERS
 from gear_kinematics.model.tolerance import DISTRIBUTIONS, Tolerances
+from gear_kinematics.model.topology import FIXED_JOINTS, MOBILE_JOINTS
 
 #: The Table 2 geometry in the source tree (an installed package finds it via ament).
 SOURCE_CONFIG = Path(__file__).resolve().parents[2] / 'msg_configs' / 'landing_gear.yaml'
@@ -50,6 +54,8 @@ _CHECK_STATIONS = 2001
 
 #: The packaged Table 2 geometry with its manufacturing tolerances.
 TOLERANCES_CONFIG_NAME = 'landing_gear_tolerances.yaml'
+#: The packaged Table 2 geometry with example masses and loads.
+LOADS_CONFIG_NAME = 'landing_gear_loads.yaml'
 
 
 def default_config_path(name: str = SOURCE_CONFIG.name) -> Path:
@@ -66,10 +72,14 @@ def default_config_path(name: str = SOURCE_CONFIG.name) -> Path:
 
 
 class Config(NamedTuple):
-    """A loaded geometry file: the mechanism and its tolerances (None without the section)."""
+    """A loaded geometry file: the mechanism, its tolerances and its loads.
+
+    ``tolerances`` and ``loads`` are None when the file has no such section.
+    """
 
     geometry: Geometry
     tolerances: Tolerances | None
+    loads: Loads | None = None
 
 
 def _number(where: str, value: Any, *, positive: bool = False) -> float:
@@ -97,9 +107,9 @@ def _sections(data: Any) -> dict[str, Mapping[str, Any]]:
     if not isinstance(data, Mapping):
         raise ConfigError(f'expected a mapping of sections, got {type(data).__name__}')
     for key in data:
-        if key not in _SCHEMA and key != _TOLERANCES:
+        if key not in _SCHEMA and key not in (_TOLERANCES, _LOADS):
             raise ConfigError(f'unknown key {key!r} (expected one of '
-                              f'{", ".join((*_SCHEMA, _TOLERANCES))})')
+                              f'{", ".join((*_SCHEMA, _TOLERANCES, _LOADS))})')
     out: dict[str, Mapping[str, Any]] = {}
     for section, (required, optional) in _SCHEMA.items():
         if section not in data:
@@ -127,10 +137,13 @@ def geometry_from_mapping(data: Any) -> Geometry:
 
 
 def config_from_mapping(data: Any) -> Config:
-    """Build and validate a :class:`Config` (geometry and tolerances) from the YAML mapping."""
+    """Build and validate a :class:`Config` (geometry, tolerances, loads) from the mapping."""
     geometry = _geometry_from_mapping(data)
     body = data.get(_TOLERANCES)
-    return Config(geometry, None if body is None else _tolerances(body, geometry))
+    tolerances = None if body is None else _tolerances(body, geometry)
+    # Present but empty (`loads:`) is an error, not an absent section: the file meant one.
+    loads = _loads(data[_LOADS]) if _LOADS in data else None
+    return Config(geometry, tolerances, loads)
 
 
 _TOLERANCES = 'tolerances'
@@ -187,6 +200,65 @@ def _tolerances(body: Any, geometry: Geometry) -> Tolerances:
     if not any(bounds.values()):
         raise ConfigError(f'{_TOLERANCES}: every tolerance is 0; give at least one positive')
     return Tolerances(distribution=distribution, k_sigma=k_sigma, bounds=bounds)
+
+
+_LOADS = 'loads'
+_LOADS_KEYS = ('gravity_m_s2', 'block', 'GH', 'HI', 'point_forces_N', 'actuator_rated_force_N')
+_BODY_KEYS = {'block': ('mass_kg', 'cg_mm', 'inertia_kg_m2'),
+              'GH': ('mass_kg', 'inertia_kg_m2'), 'HI': ('mass_kg', 'inertia_kg_m2')}
+
+
+def _loads(body: Any) -> Loads:
+    """Validate the ``loads`` section: masses and inertias >= 0, forces on mobile joints."""
+    if not isinstance(body, Mapping):
+        raise ConfigError(f'{_LOADS}: expected a mapping, got {body!r}')
+    for key in body:
+        if key not in _LOADS_KEYS:
+            raise ConfigError(f'unknown key {f"{_LOADS}.{key}"!r} '
+                              f'(expected {", ".join(_LOADS_KEYS)})')
+    gravity = (_point(f'{_LOADS}.gravity_m_s2', body['gravity_m_s2'])
+               if 'gravity_m_s2' in body else STANDARD_GRAVITY_M_S2)
+    bodies: dict[str, dict[str, Any]] = {}
+    for name, keys in _BODY_KEYS.items():
+        where = f'{_LOADS}.{name}'
+        sub = body.get(name, {})
+        if not isinstance(sub, Mapping):
+            raise ConfigError(f'{where}: expected a mapping, got {sub!r}')
+        for key in sub:
+            if key not in keys:
+                raise ConfigError(f'unknown key {f"{where}.{key}"!r} (expected {", ".join(keys)})')
+        values: dict[str, Any] = {}
+        for key, value in sub.items():
+            if key == 'cg_mm':
+                values[key] = _point(f'{where}.{key}', value)
+            else:
+                values[key] = _number(f'{where}.{key}', value)
+                if values[key] < 0.0:
+                    raise ConfigError(f'{where}.{key}: must be >= 0, got {value!r}')
+        bodies[name] = values
+    return Loads(gravity_m_s2=gravity, block=BlockMass(**bodies['block']),
+                 GH=LinkMass(**bodies['GH']), HI=LinkMass(**bodies['HI']),
+                 point_forces_N=_point_forces(body.get('point_forces_N', {})),
+                 actuator_rated_force_N=(
+                     _number(f'{_LOADS}.actuator_rated_force_N', body['actuator_rated_force_N'],
+                             positive=True) if 'actuator_rated_force_N' in body else None))
+
+
+def _point_forces(body: Any) -> tuple[tuple[str, tuple[float, float]], ...]:
+    where = f'{_LOADS}.point_forces_N'
+    if not isinstance(body, Mapping):
+        raise ConfigError(f'{where}: expected a mapping of joint: [fx, fy], got {body!r}')
+    mobile = ', '.join(MOBILE_JOINTS)
+    forces = []
+    for joint, value in body.items():
+        if joint in FIXED_JOINTS:
+            raise ConfigError(f'{where}.{joint}: {joint} is a fixed joint (a force there goes '
+                              f'straight into its reaction); expected a mobile joint: {mobile}')
+        if joint not in MOBILE_JOINTS:
+            raise ConfigError(f'unknown joint {f"{where}.{joint}"!r} (expected a mobile joint: '
+                              f'{mobile})')
+        forces.append((str(joint), _point(f'{where}.{joint}', value)))
+    return tuple(forces)
 
 
 def _check_tolerance(where: str, section: str, name: str, tolerance: float, nominal: float
