@@ -25,6 +25,8 @@
   <!-- The geometry file's strict YAML 1.2 loader (model/config.py). -->
   <exec_depend>python3-ruamel.yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- The progress bar of long offline commands on a terminal (cli/progress.py). -->
+  <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
   <!-- The bag reader decompresses MCAP chunks itself (pip's mcap installs both too). -->
   <exec_depend>python3-zstandard</exec_depend>

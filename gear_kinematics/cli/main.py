@@ -6,28 +6,35 @@ Every error a user can cause prints one line, ``gear-kinematics: error: ...``, a
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 import contextlib
-import io
 import json
 import os
 from pathlib import Path
 import sys
 import tempfile
-from typing import NoReturn
+from typing import NoReturn, TextIO
+
+import numpy as np
 
 from gear_kinematics.cli.argtypes import bounded
+from gear_kinematics.cli.progress import is_terminal, Progress, progress
 from gear_kinematics.errors import GearKinematicsError, UsageError
 from gear_kinematics.model.config import load_geometry
 from gear_kinematics.model.dyad import analyse_dyad, DyadReport
-from gear_kinematics.model.sweep import stroke_sweep
+from gear_kinematics.model.geometry import Geometry
+from gear_kinematics.model.sweep import COLUMNS, stroke_sweep_blocks
 
 EXIT_USAGE = 2
 PROG = 'gear-kinematics'
 
 
-def _write_atomically(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file, so a failure leaves no torn file."""
+@contextlib.contextmanager
+def _atomic_text_file(path: Path) -> Iterator[TextIO]:
+    """A text stream onto a temporary file that becomes ``path`` when the block ends well.
+
+    Whatever stops the writing (an error, Ctrl-C) leaves no file, torn or whole, at ``path``.
+    """
     directory = path.parent if str(path.parent) else Path('.')
     try:
         fd, tmp = tempfile.mkstemp(dir=directory, prefix=f'.{path.name}.', suffix='.tmp')
@@ -35,23 +42,42 @@ def _write_atomically(path: Path, text: str) -> None:
         raise UsageError(f'cannot write {path}: {exc.strerror}') from None
     try:
         with os.fdopen(fd, 'w', encoding='utf-8', newline='') as stream:
-            stream.write(text)
+            yield stream
         os.replace(tmp, path)
     except OSError as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise UsageError(f'cannot write {path}: {exc.strerror}') from None
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+#: Above this many stations `sweep` shows a progress bar on a terminal.
+SWEEP_PROGRESS_STATIONS = 100_000
+
+
+def _write_sweep(stream: TextIO, geometry: Geometry, stations: int, bar: Progress) -> None:
+    """The CSV of :data:`COLUMNS`, block after block: as :func:`numpy.savetxt` of the table."""
+    stream.write(','.join(COLUMNS) + '\n')
+    for block in stroke_sweep_blocks(geometry, stations):
+        np.savetxt(stream, block, fmt='%.6f', delimiter=',')
+        bar.update(block.shape[0])
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     geometry = load_geometry(args.config)
-    sweep = stroke_sweep(geometry, args.stations)
-    buffer = io.StringIO()
-    sweep.write_csv(buffer)
-    if args.out is None:
-        sys.stdout.write(buffer.getvalue())
-    else:
-        _write_atomically(Path(args.out), buffer.getvalue())
+    # The CSV on this very terminal would be torn by the bar's redraws.
+    quiet = args.stations <= SWEEP_PROGRESS_STATIONS or (
+        args.out is None and is_terminal(sys.stdout))
+    with progress(args.stations, 'sweep', 'station', quiet=quiet) as bar:
+        if args.out is None:
+            _write_sweep(sys.stdout, geometry, args.stations, bar)
+        else:
+            with _atomic_text_file(Path(args.out)) as stream:
+                _write_sweep(stream, geometry, args.stations, bar)
+    if args.out is not None:
         print(f'wrote {args.stations} stations to {args.out}', file=sys.stderr)
     return 0
 

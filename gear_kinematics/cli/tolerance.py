@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from gear_kinematics.cli.argtypes import bounded
+from gear_kinematics.cli.progress import progress
 from gear_kinematics.errors import UsageError
 from gear_kinematics.model.config import Config, load_config, TOLERANCES_CONFIG_NAME
 from gear_kinematics.model.geometry import Geometry
@@ -262,8 +263,10 @@ def _tolerance_plots(report: ToleranceReport, geometry: Geometry, out: str) -> l
 def run_tolerance(args: argparse.Namespace) -> int:
     """Run ``gear-kinematics tolerance``."""
     config, tolerances = _config_with_tolerances(args.config)
-    report = tolerance_analysis(config.geometry, tolerances, samples=args.samples,
-                                seed=args.seed, stations=args.stations)
+    with progress(args.samples, 'tolerance', 'geometry', quiet=args.json) as bar:
+        report = tolerance_analysis(config.geometry, tolerances, samples=args.samples,
+                                    seed=args.seed, stations=args.stations,
+                                    on_progress=bar.update)
     paths = _tolerance_plots(report, config.geometry, args.plot) if args.plot else []
     if args.json:
         print(json.dumps(report.json_dict()))

@@ -18,7 +18,7 @@ distributions.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 import math
 from typing import Any, NamedTuple
@@ -230,12 +230,21 @@ def evaluate(geometry: Geometry, values: Mapping[str, npt.ArrayLike], stations: 
 
 
 def evaluate_streamed(geometry: Geometry, values: Mapping[str, FloatArray], stations: int,
-                      block_stations: int = BLOCK_STATIONS) -> Outcomes:
-    """:func:`evaluate` over blocks of about ``block_stations`` geometry-stations."""
+                      block_stations: int = BLOCK_STATIONS,
+                      on_progress: Callable[[int], None] | None = None) -> Outcomes:
+    """:func:`evaluate` over blocks of about ``block_stations`` geometry-stations.
+
+    ``on_progress``, if given, is called after each block with the number of geometries it
+    held.
+    """
     n = values['s0_mm'].shape[0]
     rows = max(1, block_stations // (stations + 2 + _N_BREAKS - 1))
-    parts = [evaluate(geometry, {p: v[i:i + rows] for p, v in values.items()}, stations)
-             for i in range(0, n, rows)]
+    parts = []
+    for i in range(0, n, rows):
+        parts.append(evaluate(geometry, {p: v[i:i + rows] for p, v in values.items()},
+                              stations))
+        if on_progress is not None:
+            on_progress(parts[-1].assembles.shape[0])
     return Outcomes(*(np.concatenate(arrays) for arrays in zip(*parts, strict=True)))
 
 
@@ -291,8 +300,12 @@ def sensitivity_stations(geometry: Geometry) -> tuple[Station, ...]:
 
 def tolerance_analysis(geometry: Geometry, tolerances: Tolerances, *, samples: int = 10_000,
                        seed: int = 0, stations: int = 500,
-                       block_stations: int = BLOCK_STATIONS) -> ToleranceReport:
+                       block_stations: int = BLOCK_STATIONS,
+                       on_progress: Callable[[int], None] | None = None) -> ToleranceReport:
     """Monte Carlo over ``samples`` geometries of ``stations`` each (see the module docstring).
+
+    ``on_progress``, if given, is called as the sampled geometries are solved, with the number
+    solved since its last call; the calls add up to ``samples``.
 
     Fractions are of all samples; the distributions, and the violation times (over the
     geometries that violate the criterion), are over the geometries that assemble. The
@@ -305,7 +318,7 @@ def tolerance_analysis(geometry: Geometry, tolerances: Tolerances, *, samples: i
     if stations < 2:
         raise ValueError(f'stations must be at least 2, got {stations}')
     values = sample_parameters(geometry, tolerances, samples, seed)
-    out = evaluate_streamed(geometry, values, stations, block_stations)
+    out = evaluate_streamed(geometry, values, stations, block_stations, on_progress)
     nominal_values = {p: np.array([v]) for p, v in parameter_values(geometry).items()}
     nominal = evaluate(geometry, nominal_values, stations)
     ok = out.assembles
