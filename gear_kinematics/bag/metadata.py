@@ -1,6 +1,8 @@
 """The rosbag2 bag as ROS 2 Jazzy writes it with the MCAP storage plugin: its metadata.
 
-A bag is a directory holding ``metadata.yaml`` and one or more ``.mcap`` files. What makes
+A bag is a directory holding ``metadata.yaml`` and one or more ``.mcap`` files, named as
+rosbag2 names them: ``<bag name>_0.mcap``, ``<bag name>_1.mcap``, ... (a recording split by
+duration or size), each of which describes itself alone. What makes
 ``ros2 bag info``, ``ros2 bag play`` and rosbags accept it, and what the writer and
 ``recover`` write with the help of this module:
 
@@ -9,7 +11,8 @@ A bag is a directory holding ``metadata.yaml`` and one or more ``.mcap`` files. 
 - One channel per topic, message encoding ``cdr``, with the channel metadata
   ``offered_qos_profiles`` (the QoS list as a YAML string, metadata version 9 spelling) and
   ``topic_type_hash`` (RIHS01, :func:`gear_kinematics.wire.msgdefs.type_hash`).
-- A metadata record named ``rosbag2`` whose ``serialized_metadata`` is the bag metadata in YAML.
+- A metadata record named ``rosbag2`` whose ``serialized_metadata`` is the bag metadata in YAML
+  (in each file, that file's own: its name, times and counts, and the bag's custom_data).
   rosbag2 reads the QoS strings with the version found there; without the record it assumes
   version 8 (integers) and cannot parse version 9 QoS.
 - ``metadata.yaml``: ``rosbag2_bagfile_information``, version 9, in yaml-cpp's layout.
@@ -371,6 +374,27 @@ def write_metadata(directory: Path, metadata: Mapping[str, Any]) -> Path:
         raise
     fsync_directory(directory)
     return path
+
+
+def bag_name(directory: str | os.PathLike[str]) -> str:
+    """The name a bag's files take: its directory's own name (``'bag'`` for ``/``)."""
+    return Path(os.path.abspath(directory)).name or 'bag'
+
+
+def split_file_name(name: str, index: int) -> str:
+    """rosbag2's name of file ``index`` of the bag ``name``: ``<name>_<index>.mcap``."""
+    return f'{name}_{index}.{STORAGE_IDENTIFIER}'
+
+
+def split_index(file_name: str, name: str) -> int | None:
+    """The n of a file named ``<name>_<n>.mcap`` (:func:`split_file_name`); None if not so."""
+    prefix, suffix = f'{name}_', f'.{STORAGE_IDENTIFIER}'
+    if not (file_name.startswith(prefix) and file_name.endswith(suffix)):
+        return None
+    digits = file_name[len(prefix):len(file_name) - len(suffix)]
+    if not (digits.isascii() and digits.isdigit()) or str(int(digits)) != digits:
+        return None
+    return int(digits)
 
 
 class BagInfo(NamedTuple):

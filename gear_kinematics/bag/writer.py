@@ -6,7 +6,16 @@ it closes the chunk and fsyncs, so a kill or a power loss loses at most about th
 (``gear-kinematics recover`` then rebuilds the index). Nothing here raises into the publishing
 path: a message that cannot be recorded is dropped and counted, and the first failure stays
 in :attr:`Recorder.error` as one line for the node's diagnostics. The bag layout itself is
-:mod:`gear_kinematics.bag.metadata`.
+:mod:`gear_kinematics.bag.metadata`, each file's :mod:`gear_kinematics.bag.storage`.
+
+With ``max_bag_duration_s`` or ``max_bag_size_bytes`` set, the recording is split as
+``ros2 bag record --max-bag-duration/--max-bag-size`` splits it: a message logged more than
+the duration after the current file's first message, or the first message after the file
+has reached the size on disk, goes to a new file ``<name>_<n+1>.mcap``, the finished one
+keeping its summary and indexes. ``metadata.yaml`` is rewritten as each file is finished,
+listing every file, the one just opened too; a kill then loses at most the open file's
+unflushed tail. All of it happens on the writer thread: the per-message cost of splitting
+is one comparison.
 
 Raw CDR given to :meth:`Recorder.write` (bytes, bytearray or memoryview) is recorded unchanged:
 the caller owns its exact length (the node serializes each message once, for publishing and
@@ -18,28 +27,23 @@ definitions (:class:`gear_kinematics.wire.serialize.ObjectSerializer`), not by
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Mapping, Sequence
-import contextlib
-from importlib.metadata import version
+import math
 import os
 from pathlib import Path
 import threading
-import time
 from types import TracebackType
 from typing import Any, NamedTuple
 import weakref
 
-from mcap.writer import Writer
-
 from gear_kinematics.bag import metadata as meta
-from gear_kinematics.bag.metadata import BagFile, BagTopic
+from gear_kinematics.bag.metadata import BagTopic
+from gear_kinematics.bag.storage import Attachment as Attachment  # the Recorder's, re-exported
+from gear_kinematics.bag.storage import FirstError, StorageLayout, WriterThread
 from gear_kinematics.errors import one_line, RecorderError
 from gear_kinematics.wire import msgdefs
 from gear_kinematics.wire.serialize import ObjectSerializer
 
-_POLL_S = 0.01  # the writer thread's wake-up period when idle
-_YIELD_EVERY = 8  # messages the writer thread handles before it lets the publishing thread run
 _UINT64_END = 2**64
 _RAW = (bytes, bytearray, memoryview)
 
@@ -64,15 +68,6 @@ class TopicSpec(NamedTuple):
     qos: Any = None
 
 
-class Attachment(NamedTuple):
-    """A file to attach to the MCAP: its name, media type, bytes and creation time (ns)."""
-
-    name: str
-    media_type: str
-    data: bytes
-    create_time_ns: int
-
-
 class RecorderStats(NamedTuple):
     """A snapshot of a recording.
 
@@ -88,7 +83,9 @@ class RecorderStats(NamedTuple):
     bytes_written : int
         Serialized (CDR) bytes of the written messages, before compression.
     file_bytes : int
-        Size of the ``.mcap`` file as of the writer's last write, in bytes.
+        Size of the ``.mcap`` files as of the writer's last write, in bytes.
+    files : int
+        ``.mcap`` files of the recording so far, the open one included.
     """
 
     written: dict[str, int]
@@ -96,6 +93,7 @@ class RecorderStats(NamedTuple):
     queued: int
     bytes_written: int
     file_bytes: int
+    files: int = 1
 
 
 # --- CDR --------------------------------------------------------------------------------
@@ -115,164 +113,6 @@ class _Encoder:
         if isinstance(message, _RAW):
             return bytes(message)  # a bytearray or memoryview the caller may reuse
         return self._serialize(message, self.type_name)
-
-
-# --- the writer thread ------------------------------------------------------------------
-
-class _FirstError:
-    """The first failure of a recording, as one line; later ones are not kept."""
-
-    def __init__(self) -> None:
-        self.text: str | None = None
-
-    def set(self, text: str) -> None:
-        if self.text is None:
-            self.text = ' '.join(text.split())
-
-
-class _Worker:
-    """Owns the open file; everything here but :meth:`stop` runs on the writer thread."""
-
-    def __init__(self, *, stream: Any, mcap: Writer, directory: Path, file_path: Path,
-                 topics: Sequence[BagTopic], flush_interval_s: float,
-                 custom_data: Mapping[str, str] | None, error: _FirstError) -> None:
-        self.queue: deque[tuple[int, int, int, int, bytes]] = deque()
-        self.written = [0] * len(topics)
-        self.bytes_written = 0
-        self.file_bytes = stream.tell()
-        self.dropped = 0
-        self._stream = stream
-        self._mcap = mcap
-        self._directory = directory
-        self._file_path = file_path
-        self._topics = list(topics)
-        self._flush_interval_s = flush_interval_s
-        self._custom_data = custom_data
-        self._error = error
-        self.failed = False  # read by the publishing thread on every write: a plain attribute
-        self._durable = 0  # messages fsynced to disk
-        self._timed = False  # any message written yet
-        self._start_ns = 0
-        self._end_ns = 0
-        self._stop = False
-        self._wake = threading.Event()
-        self._stop_lock = threading.RLock()  # re-entered if a signal handler calls stop()
-        self.thread = threading.Thread(target=self._run, name='gear_kinematics.bag.writer',
-                                       daemon=True)
-
-    def stop(self, timeout_s: float | None) -> None:
-        """Ask the thread to drain, finish the file and write metadata.yaml; wait for it.
-
-        Safe to call again, from any thread or from a signal handler that interrupted a call
-        already waiting: each call waits for the same thread.
-        """
-        self._stop = True
-        self._wake.set()
-        thread = self.thread
-        if thread is threading.current_thread() or thread.ident is None:
-            return
-        thread.join(timeout_s)
-        if thread.is_alive():
-            self._error.set(f'closing {self._file_path} timed out after {timeout_s} s; the file '
-                            'may be unfinished')
-            return
-        with self._stop_lock:  # messages that arrived after the last drain
-            leftover = len(self.queue)
-            self.queue.clear()
-            self.dropped += leftover
-
-    def _run(self) -> None:
-        try:
-            self._loop()
-        except Exception as exc:  # a bug here must still leave a readable file
-            self._fail('recording', exc)
-        finally:
-            self._finish()
-
-    def _loop(self) -> None:
-        last_flush = time.monotonic()
-        unflushed = 0
-        while True:
-            stopping = self._stop
-            unflushed += self._drain()
-            if unflushed and time.monotonic() - last_flush >= self._flush_interval_s:
-                self._flush()
-                last_flush, unflushed = time.monotonic(), 0
-            if stopping and not self.queue:
-                return
-            self._wake.wait(_POLL_S)
-
-    def _drain(self) -> int:
-        queue, add, written = self.queue, self._mcap.add_message, self.written
-        count = 0
-        while queue:
-            index, log_ns, publish_ns, sequence, data = queue.popleft()
-            if self.failed:
-                self.dropped += 1
-                continue
-            try:
-                add(index + 1, log_ns, data, publish_ns, sequence)
-            except Exception as exc:  # e.g. ENOSPC as a full chunk is written
-                self._fail('writing', exc)
-                self.dropped += 1
-                continue
-            written[index] += 1
-            self.bytes_written += len(data)
-            if self._timed:
-                self._start_ns = min(self._start_ns, log_ns)
-                self._end_ns = max(self._end_ns, log_ns)
-            else:
-                self._start_ns = self._end_ns = log_ns
-                self._timed = True
-            count += 1
-            if count % _YIELD_EVERY == 0:
-                time.sleep(0)  # hand the GIL to the publishing thread
-        if count:
-            self.file_bytes = self._stream.tell()
-        return count
-
-    def _flush(self) -> None:
-        if self.failed:
-            return
-        try:
-            self._mcap.flush()  # type: ignore[no-untyped-call]  # closes the chunk
-            os.fsync(self._stream.fileno())
-        except Exception as exc:
-            self._fail('flushing', exc)
-            return
-        self._durable = sum(self.written)
-        self.file_bytes = self._stream.tell()
-
-    def _fail(self, action: str, exc: BaseException) -> None:
-        self.failed = True
-        self._error.set(f'recording to {self._file_path} failed while {action}: '
-                        f'{one_line(exc)}; {self._durable} messages are on disk '
-                        f'(`gear-kinematics recover {self._directory}` indexes them)')
-
-    def metadata(self) -> dict[str, Any]:
-        """The bag metadata of what was written so far."""
-        count = sum(self.written)
-        topics = [t._replace(message_count=n) for t, n in zip(self._topics, self.written,
-                                                                   strict=True)]
-        span = BagFile(self._file_path.name, count, self._start_ns, self._end_ns)
-        return meta.bag_metadata([span], topics, custom_data=self._custom_data)
-
-    def _finish(self) -> None:
-        if not self.failed:
-            try:
-                metadata = self.metadata()
-                self._mcap.add_metadata(meta.ROSBAG2_METADATA,
-                                        meta.rosbag2_metadata_record(metadata))
-                self._mcap.finish()  # type: ignore[no-untyped-call]
-                self._stream.flush()
-                os.fsync(self._stream.fileno())
-                self.file_bytes = self._stream.tell()
-                self._stream.close()
-                meta.write_metadata(self._directory, metadata)
-            except Exception as exc:
-                self._fail('finishing the file', exc)
-        with contextlib.suppress(OSError):
-            self._stream.close()
 
 
 # --- the recorder -----------------------------------------------------------------------
@@ -311,8 +151,15 @@ class Recorder:
     custom_data : Mapping[str, str], optional
         rosbag2's ``custom_data`` of the bag.
     attachments : sequence of Attachment, optional
-        Files attached to the MCAP (e.g. the geometry the node ran with), written when the
+        Files attached to the MCAP (e.g. the geometry the node ran with), written when each
         file is opened, so that a file cut short still has them.
+    max_bag_duration_s : float
+        Split: a message logged more than this after the open file's first message starts
+        the next file, ``<dir name>_<n>.mcap`` (rosbag2's ``--max-bag-duration``). 0: never.
+    max_bag_size_bytes : int
+        Split: the first message after the open file has reached this size on disk starts
+        the next file (rosbag2's ``--max-bag-size``; the size grows as chunks are written, so
+        a file ends up to about a chunk larger). 0: never.
 
     Raises
     ------
@@ -332,13 +179,14 @@ class Recorder:
                  compression: str = 'zstd', chunk_size_bytes: int = 1 << 20,
                  flush_interval_s: float = 0.1, queue_size: int = 10_000,
                  custom_data: Mapping[str, str] | None = None,
-                 attachments: Sequence[Attachment] = ()) -> None:
+                 attachments: Sequence[Attachment] = (), max_bag_duration_s: float = 0.0,
+                 max_bag_size_bytes: int = 0) -> None:
         self._directory = Path(directory)
-        name = Path(os.path.abspath(self._directory)).name or 'bag'
-        self._file_path = self._directory / f'{name}_0.mcap'
-        self._error = _FirstError()
+        self._file_path = self._directory / meta.split_file_name(
+            meta.bag_name(self._directory), 0)
+        self._error = FirstError()
         self._accepting = False
-        self._worker: _Worker | None = None
+        self._worker: WriterThread | None = None
         self._drop_lock = threading.RLock()  # the caller's side only; never the writer's
         self._dropped = 0
         compression_kind = meta.compression_type(compression)
@@ -349,6 +197,14 @@ class Recorder:
             raise RecorderError(f'flush_interval_s must be positive, got {flush_interval_s!r}')
         if not isinstance(queue_size, int) or queue_size < 1:
             raise RecorderError(f'queue_size must be a positive integer, got {queue_size!r}')
+        if isinstance(max_bag_duration_s, bool) or not isinstance(
+                max_bag_duration_s, (int, float)) or not 0.0 <= max_bag_duration_s < math.inf:
+            raise RecorderError(f'max_bag_duration_s must be a number >= 0 (0: no split), got '
+                                f'{max_bag_duration_s!r}')
+        if isinstance(max_bag_size_bytes, bool) or not isinstance(max_bag_size_bytes, int) \
+                or max_bag_size_bytes < 0:
+            raise RecorderError(f'max_bag_size_bytes must be an integer >= 0 (0: no split), '
+                                f'got {max_bag_size_bytes!r}')
         if custom_data is not None and not all(
                 isinstance(k, str) and isinstance(v, str) for k, v in custom_data.items()):
             raise RecorderError('custom_data must map strings to strings')
@@ -358,17 +214,21 @@ class Recorder:
                                     f'{attachment!r}')
         self._queue_size = queue_size
         self._topics, bag_topics = self._prepare(topics)
-
+        layout = StorageLayout(self._directory, bag_topics, compression_kind, chunk_size_bytes,
+                               custom_data, attachments)
         try:
-            stream, mcap = self._open(bag_topics, compression_kind, chunk_size_bytes,
-                                      custom_data, attachments)
+            self._directory.mkdir(parents=True, exist_ok=True)
+            if any(self._directory.iterdir()):
+                raise RecorderError('the directory already holds files (a bag is never '
+                                    'written over)')
+            first = layout.open(0)
         except Exception as exc:  # the path's fault: told through `error`, never raised
             self._error.set(f'cannot record to {self._directory}: {one_line(exc)}')
             return
-        self._worker = _Worker(stream=stream, mcap=mcap, directory=self._directory,
-                               file_path=self._file_path, topics=bag_topics,
-                               flush_interval_s=flush_interval_s, custom_data=custom_data,
-                               error=self._error)
+        self._worker = WriterThread(layout=layout, first=first,
+                                    flush_interval_s=flush_interval_s,
+                                    max_duration_ns=round(max_bag_duration_s * 1e9),
+                                    max_size_bytes=max_bag_size_bytes, error=self._error)
         self._worker.thread.start()
         self._accepting = True
         # Finish the file at interpreter exit if the owner never closed it.
@@ -398,46 +258,6 @@ class Recorder:
             bag_topics.append(BagTopic(spec.name, spec.type_name,
                                        msgdefs.type_hash(spec.type_name), (qos,)))
         return topics, bag_topics
-
-    def _open(self, topics: Sequence[BagTopic], compression: Any, chunk_size_bytes: int,
-              custom_data: Mapping[str, str] | None,
-              attachments: Sequence[Attachment]) -> tuple[Any, Writer]:
-        self._directory.mkdir(parents=True, exist_ok=True)
-        if any(self._directory.iterdir()):
-            raise RecorderError('the directory already holds files (a bag is never '
-                                'written over)')
-        stream = open(self._file_path, 'xb')  # the writer thread closes it
-        try:
-            meta.fsync_directory(self._directory)
-            mcap = Writer(stream, chunk_size=chunk_size_bytes, compression=compression)
-            mcap.start(profile=meta.PROFILE, library=f'gear_kinematics recorder; mcap-python/'
-                       f'{version("mcap")}')
-            schema_ids: dict[str, int] = {}
-            for topic in topics:
-                if topic.type_name not in schema_ids:
-                    schema_ids[topic.type_name] = mcap.register_schema(
-                        topic.type_name, meta.SCHEMA_ENCODING,
-                        msgdefs.message_definition(topic.type_name).encode())
-            for topic in topics:
-                mcap.register_channel(
-                    topic.name, meta.MESSAGE_ENCODING, schema_ids[topic.type_name],
-                    {meta.QOS_KEY: meta.qos_yaml(topic.offered_qos),
-                     meta.TYPE_HASH_KEY: topic.type_hash})
-            # The version-9 metadata up front: a file cut short still has it for rosbag2.
-            initial = meta.bag_metadata([BagFile(self._file_path.name, 0, 0, 0)], topics,
-                                           custom_data=custom_data)
-            mcap.add_metadata(meta.ROSBAG2_METADATA, meta.rosbag2_metadata_record(initial))
-            for attachment in attachments:
-                mcap.add_attachment(attachment.create_time_ns, attachment.create_time_ns,
-                                    attachment.name, attachment.media_type, attachment.data)
-            stream.flush()
-            os.fsync(stream.fileno())
-        except BaseException:
-            stream.close()
-            with contextlib.suppress(OSError):
-                self._file_path.unlink()
-            raise
-        return stream, mcap
 
     # The publishing path: no locks the writer holds, no I/O, no raising.
     def write(self, topic: str, message: Any, log_time_ns: int,
@@ -499,7 +319,7 @@ class Recorder:
             self._error.set(reason)
 
     def close(self, timeout_s: float | None = 30.0) -> None:
-        """Write what is queued, finish the file (summary, indexes) and write metadata.yaml.
+        """Write what is queued, finish the open file (summary, indexes), write metadata.yaml.
 
         Idempotent, and safe from a signal-driven shutdown: a second call, from any thread or
         from a signal handler, waits for the same finish. Later writes are dropped.
@@ -531,7 +351,7 @@ class Recorder:
         written = list(worker.written)
         return RecorderStats({t.name: written[t.index] for t in self._topics.values()},
                              dropped + worker.dropped, len(worker.queue), worker.bytes_written,
-                             worker.file_bytes)
+                             worker.file_bytes, worker.files)
 
     @property
     def directory(self) -> Path:
@@ -540,8 +360,9 @@ class Recorder:
 
     @property
     def file_path(self) -> Path:
-        """The ``.mcap`` file inside it."""
-        return self._file_path
+        """The ``.mcap`` file being written (the last one, once closed)."""
+        worker = self._worker
+        return self._file_path if worker is None else worker.file_path
 
     @property
     def closed(self) -> bool:

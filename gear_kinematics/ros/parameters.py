@@ -44,13 +44,19 @@ FLOAT_RANGES: dict[str, tuple[float, float]] = {
     'input_rate.tolerance': (0.0, 0.99),
     'input_delay.min_s': (-3600.0, 3600.0),
     'input_delay.max_s': (-3600.0, 3600.0),
+    'max_bag_duration_s': (0.0, math.inf),
+}
+#: The integer parameters checked here, and their ranges.
+INTEGER_RANGES: dict[str, tuple[int, int]] = {
+    'max_bag_size_bytes': (0, 2**63 - 1),
 }
 #: Set at start (plain node) or while unconfigured (managed node) only.
 FIXED_WHILE_CONFIGURED = ('mode', 'config', 'rate_hz', 'record_path', 'rate_window_s',
                           'input_type', 'diagnostic_updater.period', 'input_rate.min_hz',
                           'input_rate.max_hz', 'input_rate.tolerance', 'input_rate.window_size',
                           'input_delay.min_s', 'input_delay.max_s', 'foxglove_port',
-                          'foxglove_host', 'console_status')
+                          'foxglove_host', 'console_status',
+                          'max_bag_duration_s', 'max_bag_size_bytes')
 #: The values of input_type: a length (std_msgs/Float64, m) or a stamped JointState.
 INPUT_LENGTH, INPUT_JOINT_STATE = 'length', 'joint_state'
 #: Default of diagnostic_updater.period, s (diagnostic_updater's own default).
@@ -90,7 +96,14 @@ def _problem(name: str, value: Any) -> str | None:
         low, high = FLOAT_RANGES[name]
         if isinstance(value, bool) or not isinstance(value, (int, float)) \
                 or not low <= value <= high:
+            if high == math.inf:
+                return f'expected a number >= {low:g}, got {value!r}'
             return f'expected a number in [{low:g}, {high:g}], got {value!r}'
+    if name in INTEGER_RANGES:
+        low_int, high_int = INTEGER_RANGES[name]
+        if isinstance(value, bool) or not isinstance(value, int) \
+                or not low_int <= value <= high_int:
+            return f'expected an integer >= {low_int}, got {value!r}'
     if name in CHOICES and value not in CHOICES[name]:
         expected = ' or '.join(repr(choice) for choice in CHOICES[name])
         return f'expected {expected}, got {value!r}'
@@ -205,6 +218,14 @@ def declare(node: Node, *, fixed: bool = True) -> None:
     node.declare_parameter('console_status', 'auto', ParameterDescriptor(
         description='print a status line about once a second: true, false or auto (when '
                     'stdout is a terminal)', read_only=fixed, dynamic_typing=True))
+    node.declare_parameter('max_bag_duration_s', 0.0, _descriptor(
+        'split the recording: a new file once the open one would span more than this, s; '
+        '0: never', read_only=fixed, float_range='max_bag_duration_s'))
+    node.declare_parameter('max_bag_size_bytes', 0, ParameterDescriptor(
+        description='split the recording: a new file when the open one reaches this size, '
+                    'bytes; 0: never', read_only=fixed,
+        integer_range=[IntegerRange(from_value=0, to_value=INTEGER_RANGES[
+            'max_bag_size_bytes'][1], step=1)]))
     node.declare_parameter('strict_parameters', False, _descriptor(
         'an unknown parameter given at start is a start error, not a warning',
         read_only=fixed))
@@ -300,7 +321,7 @@ _TYPES: dict[str, Parameter.Type | None] = {
     'record_path': Parameter.Type.STRING, 'input_type': Parameter.Type.STRING,
     'input_rate.window_size': Parameter.Type.INTEGER, 'foxglove_port': None,
     'foxglove_host': Parameter.Type.STRING, 'console_status': None,
-    'strict_parameters': Parameter.Type.BOOL,
+    'strict_parameters': Parameter.Type.BOOL, 'max_bag_size_bytes': Parameter.Type.INTEGER,
 }
 _TYPE_WORDS = {Parameter.Type.STRING: 'a string', Parameter.Type.BOOL: 'true or false',
                Parameter.Type.INTEGER: 'an integer'}

@@ -58,8 +58,9 @@ class Sinks:
         """Record every topic of ``topics`` to a rosbag2 directory (MCAP), if a path is set.
 
         The bag describes itself: the geometry file's bytes are attached and hashed, and
-        the node's parameters are in its custom_data (bag/provenance.py). Returns the
-        Recorder status (None when not recording).
+        the node's parameters are in its custom_data (bag/provenance.py). Of those
+        parameters, ``max_bag_duration_s`` and ``max_bag_size_bytes`` split the recording
+        (0 or absent: one file). Returns the Recorder status (None when not recording).
         """
         if not record_path:
             return None
@@ -68,7 +69,9 @@ class Sinks:
         self.recorder = Recorder(
             record_path, topics=[TopicSpec(t.topic, t.type_name, t.qos) for t in topics],
             custom_data=provenance.custom_data(geometry_bytes, dict(parameters)),
-            attachments=[provenance.geometry_attachment(geometry_bytes, now_ns)])
+            attachments=[provenance.geometry_attachment(geometry_bytes, now_ns)],
+            max_bag_duration_s=float(parameters.get('max_bag_duration_s', 0.0)),
+            max_bag_size_bytes=int(parameters.get('max_bag_size_bytes', 0)))
         self._record_path = record_path
         self._recording_since_s = time.monotonic()
         if self.recorder.error is None:

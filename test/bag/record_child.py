@@ -2,10 +2,10 @@
 
 ``record_child.py DIR --mode kill`` writes ``actuator/length`` (Float64, data = tick number)
 and ``joint_states`` every tick at ``--rate-hz``, prints ``ready`` once the bag is open, and
-runs until it is killed. ``--mode fsize`` sets RLIMIT_FSIZE to ``--limit-bytes`` (a full disk
-as the recorder sees it: writes fail with EFBIG), writes ``--messages`` messages as fast as it
-can (waiting after the first half until the writer has failed), closes, and prints one JSON
-line of what the recorder reported.
+runs until it is killed; ``--max-bag-duration-s`` splits its recording. ``--mode fsize`` sets
+RLIMIT_FSIZE to ``--limit-bytes`` (a full disk as the recorder sees it: writes fail with
+EFBIG), writes ``--messages`` messages as fast as it can (waiting after the first half until
+the writer has failed), closes, and prints one JSON line of what the recorder reported.
 """
 
 import argparse
@@ -33,7 +33,8 @@ def _joint_state(tick: int) -> JointState:
 
 
 def _kill_mode(args: argparse.Namespace) -> int:
-    recorder = Recorder(args.directory, topics=TOPICS)
+    recorder = Recorder(args.directory, topics=TOPICS,
+                        max_bag_duration_s=args.max_bag_duration_s)
     if recorder.error:
         print(json.dumps({'error': recorder.error}), flush=True)
         return 1
@@ -86,6 +87,7 @@ def main() -> int:
     parser.add_argument('--rate-hz', type=float, default=1000.0)
     parser.add_argument('--limit-bytes', type=int, default=200_000)
     parser.add_argument('--messages', type=int, default=4000)
+    parser.add_argument('--max-bag-duration-s', type=float, default=0.0)
     args = parser.parse_args()
     return _kill_mode(args) if args.mode == 'kill' else _fsize_mode(args)
 

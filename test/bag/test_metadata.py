@@ -109,3 +109,29 @@ def test_compression_names() -> None:
     assert metadata.compression_type('none') == CompressionType.NONE
     with pytest.raises(RecorderError, match="compression 'gzip' is not one of zstd, lz4, none"):
         metadata.compression_type('gzip')
+
+
+def test_split_file_names_are_rosbag2s(tmp_path: Path) -> None:
+    """<bag name>_<n>.mcap, the bag name its directory's; anything else has no index."""
+    assert metadata.bag_name(tmp_path / 'run') == 'run'
+    assert metadata.bag_name(tmp_path / 'run' / '') == 'run'
+    assert metadata.bag_name('/') == 'bag'
+    assert [metadata.split_file_name('run', n) for n in (0, 1, 12)] == [
+        'run_0.mcap', 'run_1.mcap', 'run_12.mcap']
+    assert [metadata.split_index(f'run_{n}.mcap', 'run') for n in (0, 1, 12)] == [0, 1, 12]
+    for other in ('run.mcap', 'run_.mcap', 'run_01.mcap', 'run_1.mcap.orig', 'run_-1.mcap',
+                  'run_x.mcap', 'walk_1.mcap', 'run_1_2.mcap', 'run_١.mcap'):
+        assert metadata.split_index(other, 'run') is None, other
+
+
+def test_each_file_of_a_split_bag_has_its_own_entry() -> None:
+    """files: one entry per file, its own start, duration and count; the bag spans them all."""
+    files = [BagFile('run_0.mcap', 4, T0_NS, T0_NS + 30), BagFile('run_1.mcap', 2, T0_NS + 31,
+                                                                 T0_NS + 40)]
+    info = metadata.bag_metadata(files, [])
+    assert info['files'] == [
+        {'path': 'run_0.mcap', 'starting_time': {'nanoseconds_since_epoch': T0_NS},
+         'duration': {'nanoseconds': 30}, 'message_count': 4},
+        {'path': 'run_1.mcap', 'starting_time': {'nanoseconds_since_epoch': T0_NS + 31},
+         'duration': {'nanoseconds': 9}, 'message_count': 2}]
+    assert info['duration'] == {'nanoseconds': 40} and info['message_count'] == 6

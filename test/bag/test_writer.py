@@ -23,7 +23,7 @@ from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Quaternion, Transform, Twist, Vector3
 from mcap.reader import make_reader
-from mcap.records import Channel, Message
+from mcap.records import Channel, Footer, Message
 from mcap.stream_reader import StreamReader
 from mcap.writer import Writer as McapWriter
 from mcap_ros2.decoder import DecoderFactory
@@ -41,7 +41,7 @@ import yaml
 
 from gear_kinematics.bag import metadata
 from gear_kinematics.bag.recover import recover
-from gear_kinematics.bag.writer import Recorder, TopicSpec
+from gear_kinematics.bag.writer import Attachment, Recorder, TopicSpec
 from gear_kinematics.errors import RecorderError
 from gear_kinematics.wire.msgdefs import message_definition
 
@@ -418,6 +418,194 @@ def test_lz4_chunks_read_back(tmp_path, strict):
         assert sum(1 for _ in reader.messages()) == sum(len(m) for m in sent.values())
 
 
+# --- splitting -------------------------------------------------------------------------------
+
+GEOMETRY = Attachment('landing_gear.yaml', 'application/yaml', b'joints: {A: [0, 0]}\n', T0_NS)
+CUSTOM = {'gear_kinematics.version': '0.1.0', 'rig': 'left main gear'}
+
+
+def _bag_info(bag):
+    return yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+
+
+def _file_records(path):
+    """An indexed file's messages (topic, log time, sequence, data) in file order, and more.
+
+    Read through the summary (mcap's SeekingReader): a file that is not complete fails here.
+    """
+    with open(path, 'rb') as stream:
+        reader = make_reader(stream)
+        assert reader.get_header().profile == 'ros2'
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None, path
+        messages = [(c.topic, m.log_time, m.sequence, m.data)
+                    for _, c, m in reader.iter_messages(log_time_order=False)]
+        attachments = {a.name: a.data for a in reader.iter_attachments()}
+        records = [yaml.safe_load(m.metadata['serialized_metadata'])
+                   for m in reader.iter_metadata() if m.name == 'rosbag2']
+    with open(path, 'rb') as stream:
+        (footer,) = [r for r in StreamReader(stream).records if isinstance(r, Footer)]
+    return messages, summary, attachments, records, footer.summary_start
+
+
+def _assert_self_described(path, messages, summary, attachments, records):
+    """The file alone: every schema and channel (with its QoS), the geometry, custom_data."""
+    assert summary.statistics.message_count == len(messages)
+    assert sorted(c.topic for c in summary.channels.values()) == sorted(TYPES)
+    for channel in summary.channels.values():
+        assert metadata.QOS_KEY in channel.metadata and metadata.TYPE_HASH_KEY in channel.metadata
+        schema = summary.schemas[channel.schema_id]
+        assert schema.name == TYPES[channel.topic]
+        assert schema.data.decode() == message_definition(schema.name)
+    assert attachments == {GEOMETRY.name: GEOMETRY.data}
+    assert len(records) == 2 and all(r['custom_data'] == CUSTOM for r in records)
+    own = records[-1]  # written as the file was finished: the file's own
+    assert own['relative_file_paths'] == [path.name]
+    assert own['message_count'] == len(messages)
+    assert {t['topic_metadata']['name']: t['message_count'] for t in
+            own['topics_with_message_count']} == {
+        name: sum(1 for m in messages if m[0] == name) for name in TYPES}
+
+
+def _assert_one_recording(bag, files, sent):
+    """The files in order hold what was sent, each message once; metadata.yaml says so."""
+    info = _bag_info(bag)
+    assert info['relative_file_paths'] == [f'{bag.name}_{n}.mcap' for n in range(len(files))]
+    joined = [m for messages in files for m in messages]
+    assert [(t, log_ns, data) for t, log_ns, _, data in joined] == sent
+    for name in TYPES:  # the sequence counts every write: no gap, no repeat at a boundary
+        sequences = [seq for t, _, seq, _ in joined if t == name]
+        assert sequences == list(range(1, len(sequences) + 1)), name
+    for entry, messages in zip(info['files'], files, strict=True):
+        times = [log_ns for _, log_ns, _, _ in messages]
+        assert entry['message_count'] == len(messages) > 0
+        assert entry['starting_time']['nanoseconds_since_epoch'] == min(times)
+        assert entry['duration']['nanoseconds'] == max(times) - min(times)
+    assert info['message_count'] == len(sent) and info['custom_data'] == CUSTOM
+    with Rosbag2Reader(bag) as reader:  # the whole bag, as rosbags reads a split one
+        assert reader.message_count == len(sent)
+        assert sorted((c.topic, t, bytes(d)) for c, t, d in reader.messages()) == sorted(sent)
+
+
+def _write_tick(recorder, k, log_ns, sent):
+    for name, make in MAKERS.items():
+        data = bytes(recorder._topics[name].encode(make(k)))  # the CDR the recorder writes
+        assert recorder.write(name, data, log_ns)
+        sent.append((name, log_ns, data))
+
+
+def test_split_by_duration_each_file_complete_and_self_described(tmp_path, strict):
+    """max_bag_duration_s: a message logged more than the duration after the file's first.
+
+    rosbag2's rule (now - file start > max): ticks 10 ms apart and 0.5 s make files of 51
+    ticks, the message at exactly 0.5 s staying. Each file reads alone through its summary
+    with every schema, channel and QoS, the attachment and custom_data; together they are
+    the recording, each message once; rosbags reads the whole bag.
+    """
+    bag = tmp_path / 'bag'
+    sent: list = []
+    with Recorder(bag, topics=TOPICS, custom_data=CUSTOM, attachments=[GEOMETRY],
+                  max_bag_duration_s=0.5) as recorder:
+        for k in range(300):
+            _write_tick(recorder, k, T0_NS + k * 10_000_000, sent)
+    assert recorder.error is None and recorder.stats.files == 6
+    files = []
+    for n in range(6):
+        path = bag / f'bag_{n}.mcap'
+        messages, summary, attachments, records, _ = _file_records(path)
+        _assert_self_described(path, messages, summary, attachments, records)
+        ticks = sorted({(log_ns - T0_NS) // 10_000_000 for _, log_ns, _, _ in messages})
+        assert ticks == list(range(51 * n, min(51 * n + 51, 300))), n
+        files.append(messages)
+    assert sorted(p.name for p in bag.iterdir()) == [
+        'bag_0.mcap', 'bag_1.mcap', 'bag_2.mcap', 'bag_3.mcap', 'bag_4.mcap', 'bag_5.mcap',
+        'metadata.yaml']
+    _assert_one_recording(bag, files, sent)
+    assert recorder.file_path == bag / 'bag_5.mcap'
+
+
+def test_split_by_size_at_the_first_message_after_the_limit(tmp_path, strict):
+    """max_bag_size_bytes: a file is finished at the first message after it reached the size.
+
+    The size is the file's on disk, which grows as chunks are written (rosbag2's MCAP plugin
+    counts it alike); the writer looks at it after each batch it takes, so a file's data ends
+    within about a batch and a chunk past the limit. Its summary comes on top.
+    """
+    bag = tmp_path / 'bag'
+    limit = 60_000
+    sent: list = []
+    with Recorder(bag, topics=TOPICS, custom_data=CUSTOM, attachments=[GEOMETRY],
+                  chunk_size_bytes=4096, max_bag_size_bytes=limit) as recorder:
+        for k in range(200):
+            _write_tick(recorder, k, T0_NS + k * 1_000_000, sent)
+            if k % 2:  # a batch of two ticks (about 7 kB of CDR) at a time
+                deadline = time.monotonic() + 60.0
+                while recorder.stats.queued and time.monotonic() < deadline:
+                    time.sleep(0.001)
+    assert recorder.error is None
+    count = recorder.stats.files
+    assert count >= 3
+    files = []
+    for n in range(count):
+        path = bag / f'bag_{n}.mcap'
+        messages, summary, attachments, records, data_end = _file_records(path)
+        _assert_self_described(path, messages, summary, attachments, records)
+        if n < count - 1:
+            assert limit <= data_end < limit + 16_384, (n, data_end)
+        files.append(messages)
+    _assert_one_recording(bag, files, sent)
+    assert recorder.stats.file_bytes == sum(p.stat().st_size for p in bag.glob('*.mcap'))
+
+
+def test_metadata_yaml_is_rewritten_as_each_file_is_finished(tmp_path):
+    """While recording, metadata.yaml lists the finished files and the one just opened.
+
+    The finished file is complete (its summary reads) while the next one is being written.
+    """
+    bag = tmp_path / 'bag'
+    recorder = Recorder(bag, topics=TOPICS[:2], max_bag_duration_s=1.0)
+    try:
+        for k in range(12):  # 1.0 s after the first stays; 1.1 s opens the next file
+            recorder.write('actuator/length', length(k), T0_NS + k * 100_000_000)
+        deadline = time.monotonic() + 60.0
+        while not (bag / 'metadata.yaml').exists() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        info = _bag_info(bag)
+        assert info['relative_file_paths'] == ['bag_0.mcap', 'bag_1.mcap']
+        assert [f['message_count'] for f in info['files']] == [11, 0]
+        assert info['message_count'] == 11
+        messages, *_ = _file_records(bag / 'bag_0.mcap')
+        assert len(messages) == 11
+        assert recorder.file_path == bag / 'bag_1.mcap'
+    finally:
+        recorder.close()
+    assert [f['message_count'] for f in _bag_info(bag)['files']] == [11, 1]
+
+
+def test_no_limit_is_one_file_named_as_before(tmp_path):
+    """0 (the default) for both limits: one file, <dir name>_0.mcap, however long."""
+    bag = tmp_path / 'run'
+    with Recorder(bag, topics=TOPICS[:1], max_bag_duration_s=0.0,
+                  max_bag_size_bytes=0) as recorder:
+        for k in range(100):
+            recorder.write('actuator/length', length(k), T0_NS + k * 3_600_000_000_000)
+    assert recorder.stats.files == 1
+    assert sorted(p.name for p in bag.iterdir()) == ['metadata.yaml', 'run_0.mcap']
+
+
+@pytest.mark.parametrize('option, value', [
+    ('max_bag_duration_s', -1.0), ('max_bag_duration_s', 'long'), ('max_bag_duration_s', True),
+    ('max_bag_duration_s', math.nan), ('max_bag_duration_s', math.inf),
+    ('max_bag_size_bytes', -1), ('max_bag_size_bytes', 1.5e6), ('max_bag_size_bytes', '1M'),
+    ('max_bag_size_bytes', False),
+])
+def test_a_bad_limit_raises_at_construction(tmp_path, option, value):
+    """A negative, non-numeric or (size) non-integer limit: RecorderError naming it."""
+    with pytest.raises(RecorderError, match=f'{option} must be'):
+        Recorder(tmp_path / 'bag', topics=TOPICS, **{option: value})
+    assert not any(tmp_path.iterdir())
+
+
 def test_qos_from_rclpy_profile_and_mapping():
     """An rclpy QoSProfile and a plain mapping give the same recorded profile."""
     from_rclpy = metadata.offered_qos(LATCHED)
@@ -637,14 +825,14 @@ def test_writer_behind_drops_instead_of_blocking(tmp_path):
     bag = tmp_path / 'bag'
     recorder = Recorder(bag, topics=TOPICS, queue_size=50)
     release = threading.Event()
-    add = recorder._worker._mcap.add_message
+    add = recorder._worker._file.mcap.add_message
 
     def stalled(*args):
         release.wait(120.0)
         return add(*args)
 
     # Private: the writer thread's file writer, stalled so the queue fills.
-    recorder._worker._mcap.add_message = stalled
+    recorder._worker._file.mcap.add_message = stalled
     time.sleep(0.05)  # a drain already under way finishes with the old one
     results: list[bool] = []
     writes = threading.Thread(target=lambda: results.extend(
