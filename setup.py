@@ -24,6 +24,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/msg_configs',
          glob('msg_configs/*.yaml') + glob('msg_configs/*.json')),
+        ('share/' + PACKAGE + '/msg_configs/scenarios', glob('msg_configs/scenarios/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
