@@ -5,11 +5,12 @@
 # -r __node:=gk_left); name the node instead ('/left_gear/gk_left') to target one gear.
 /**:
   ros__parameters:
-    # generate: the node runs the stroke law itself; subscribe: it follows its input topic
+    # generate: the node runs the stroke law itself; subscribe: it follows its input topic;
+    # command: it moves the actuator on the lever (std_msgs/String UP or DOWN on gear/command)
     mode: generate
     # geometry YAML file (mm, deg); empty: the installed msg_configs/landing_gear.yaml (Table 2)
     config: ''
-    # generate mode: publish rate, Hz (0.1-10000)
+    # generate and command modes: publish rate, Hz (0.1-10000)
     rate_hz: 100.0
     # time held at each end of the stroke before moving, s (0-3600)
     hold_s: 1.0
@@ -55,6 +56,18 @@
     foxglove_host: 127.0.0.1
     # status line on stdout about once a second: true, false or auto (when stdout is a TTY)
     console_status: auto
+    # command mode: where the actuator rests at start, DOWN (s0) or UP (the stroke end)
+    initial_position: DOWN
+    # command and subscribe modes: time from a lever command to the commanded gear/position
+    # before gear/disagree, s (0-3600); 0: 1.2 x the geometry's stroke_time_s
+    transit_timeout_s: 0.0
+    # command mode: faults injected into the actuator, settable at run time
+    fault:
+      # the actuator stops on reaching this length, mm, in either direction, until set back
+      # to 0 (no jam); within the stroke
+      jam_at_mm: 0.0
+      # the actuator moves at this fraction of its rate, (0, 2]
+      rate_scale: 1.0
     # the standard parameter: follow /clock; every stamp is then sim time
     use_sim_time: false
     # rclpy's standard parameter (every node): serve ~/get_type_description
@@ -72,6 +85,7 @@
     #       history: keep_last      # keep_last | keep_all
     #       depth: 1000
     # Each of /joint_states, /mechanism/joints, /mechanism/markers, /gear/position,
-    # /diagnostics and /actuator/length (publisher in generate mode, subscription in subscribe
-    # mode) takes these four; names are fully qualified (/left_gear/joint_states under a
-    # namespace).
+    # /diagnostics, /actuator/length (publisher in generate and command modes, subscription in
+    # subscribe mode), /gear/disagree (publisher) and /gear/command (subscription), both in
+    # command and subscribe modes, takes these four; names are fully qualified
+    # (/left_gear/joint_states under a namespace).

@@ -109,7 +109,10 @@ def format_analysis(analysis: Analysis) -> str:
         i = a.input_levels
         lines.append(f"  diagnostics '{health.INPUT}': STALE {i.stale_s:.3f} s, ERROR "
                      f'{i.error_s:.3f} s, WARN {i.warn_s:.3f} s')
-    if a.dyad_levels is not None or a.input_levels is not None:
+    if a.fault_levels is not None:
+        lines.append(f"  diagnostics '{health.FAULT_INJECTION}': a fault injected for "
+                     f'{a.fault_active_s:.3f} s (none for {a.fault_levels.ok_s:.3f} s)')
+    if a.dyad_levels is not None or a.input_levels is not None or a.fault_levels is not None:
         lines.append('    (each level holds from the /diagnostics message carrying it to the '
                      'next carrying that status, the last to the end of the recording)')
     c = a.decoding

@@ -1,6 +1,6 @@
-"""Actuator inputs of the node: the generated stroke law and the rate estimator.
+"""Actuator inputs of the node: the stroke law, the commanded actuator, the rate estimator.
 
-Pure Python, plain floats: the node calls both once per message.
+Pure Python, plain floats: the node calls them once per message.
 """
 
 from __future__ import annotations
@@ -58,6 +58,122 @@ class StrokeLaw:
             return ActuatorSample(self.s_end_mm, 0.0, 0.0)
         back = t - (2.0 * hold + stroke)
         return ActuatorSample(self.s_end_mm - self.rate_mm_s * back, -self.rate_mm_s, 0.0)
+
+
+#: The largest fault.rate_scale: the actuator at most twice as fast as its rate.
+MAX_RATE_SCALE = 2.0
+
+
+class CommandedActuator:
+    """The actuator moved by the gear lever (command mode), with the faults a rig injects.
+
+    It rests at s0 (the gear down) or, with ``up``, at the stroke end (the gear up).
+    :meth:`command` sends it toward the stroke end (UP: the gear retracts, as in the stroke
+    law) or back to s0 (DOWN) at ``|rate_mm_s| * rate_scale``; a new command mid-stroke
+    reverses it from where it is. A jam length (:meth:`set_jam`) stops it on reaching that
+    length, in either direction, and holds it there whatever it is commanded until the jam is
+    cleared; then it goes on toward the commanded end. s_dot is +-rate x rate_scale while it
+    moves and 0 at rest; s_ddot = 0.
+
+    Closed form: every event (a command, a fault set or cleared) starts a segment from the
+    length at that moment, and :meth:`sample` evaluates the segment, so a length does not
+    depend on how often, or whether, the actuator was sampled before. Times are seconds on
+    one clock; the first time given (to any method) is where the actuator starts, and a time
+    before the latest event counts as that event's time.
+
+    Raises
+    ------
+    ValueError
+        From the constructor, :meth:`set_rate_scale` or :meth:`set_jam`: a rate scale outside
+        (0, :data:`MAX_RATE_SCALE`] or a jam length outside the stroke.
+    """
+
+    def __init__(self, geometry: Geometry, *, up: bool = False, rate_scale: float = 1.0,
+                 jam_at_mm: float | None = None) -> None:
+        self.s0_mm = geometry.s0_mm
+        self.s_end_mm = geometry.s_end_mm
+        self.rate_mm_s = abs(geometry.rate_mm_s)
+        self._stroke_mm = sorted((self.s0_mm, self.s_end_mm))
+        self.up = up                       # the commanded end: True the stroke end, False s0
+        self.rate_scale = self._checked_scale(rate_scale)
+        self.jam_at_mm = self._checked_jam(jam_at_mm)
+        self._t_s: float | None = None     # start of the current segment (None: no time yet)
+        self._s_mm = self.s_end_mm if up else self.s0_mm   # length at its start
+        self._stop_mm = self._s_mm         # where the segment ends: the target or the jam
+        self._velocity_mm_s = 0.0          # signed; 0 at rest
+
+    @property
+    def target_mm(self) -> float:
+        """The commanded end: the stroke end (UP) or s0 (DOWN)."""
+        return self.s_end_mm if self.up else self.s0_mm
+
+    def _checked_scale(self, rate_scale: float) -> float:
+        if isinstance(rate_scale, bool) or not isinstance(rate_scale, (int, float)) \
+                or not 0.0 < rate_scale <= MAX_RATE_SCALE:
+            raise ValueError(f'rate scale must be in (0, {MAX_RATE_SCALE:g}], '
+                             f'got {rate_scale!r}')
+        return float(rate_scale)
+
+    def _checked_jam(self, jam_at_mm: float | None) -> float | None:
+        lo, hi = self._stroke_mm
+        if jam_at_mm is not None and not lo <= jam_at_mm <= hi:
+            raise ValueError(f'jam length must be within the stroke [{lo:.3f}, {hi:.3f}] mm, '
+                             f'got {jam_at_mm!r}')
+        return jam_at_mm
+
+    def _at(self, t_s: float) -> tuple[float, float]:
+        """Length and signed rate at ``t_s`` on the current segment."""
+        if self._velocity_mm_s == 0.0 or self._t_s is None:
+            return self._s_mm, 0.0
+        s_mm = self._s_mm + self._velocity_mm_s * max(t_s - self._t_s, 0.0)
+        if (s_mm - self._stop_mm) * self._velocity_mm_s >= 0.0:   # reached (or passed) it
+            return self._stop_mm, 0.0
+        return s_mm, self._velocity_mm_s
+
+    def _restart(self, t_s: float) -> None:
+        """A new segment from the length at ``t_s``, toward the commanded end or the jam."""
+        if self._t_s is not None and t_s < self._t_s:
+            t_s = self._t_s
+        s_mm = self._at(t_s)[0]
+        self._t_s, self._s_mm = t_s, s_mm
+        target, jam = self.target_mm, self.jam_at_mm
+        if s_mm == target or s_mm == jam:     # at the end, or held by the jam
+            self._stop_mm, self._velocity_mm_s = s_mm, 0.0
+            return
+        direction = 1.0 if target > s_mm else -1.0
+        stop = target
+        if jam is not None and (jam - s_mm) * direction > 0.0 \
+                and (target - jam) * direction >= 0.0:
+            stop = jam                         # the jam is on the way
+        self._stop_mm = stop
+        self._velocity_mm_s = direction * self.rate_mm_s * self.rate_scale
+
+    def command(self, t_s: float, up: bool) -> None:
+        """The lever at ``t_s``: UP (``up``) toward the stroke end, DOWN back to s0."""
+        self._restart(t_s)
+        self.up = up
+        self._restart(t_s)
+
+    def set_rate_scale(self, t_s: float, rate_scale: float) -> None:
+        """From ``t_s`` on, move at ``rate_scale`` times the rate."""
+        scale = self._checked_scale(rate_scale)
+        self._restart(t_s)
+        self.rate_scale = scale
+        self._restart(t_s)
+
+    def set_jam(self, t_s: float, jam_at_mm: float | None) -> None:
+        """From ``t_s`` on, stop on reaching ``jam_at_mm`` (None: clear the jam)."""
+        jam = self._checked_jam(jam_at_mm)
+        self._restart(t_s)
+        self.jam_at_mm = jam
+        self._restart(t_s)
+
+    def sample(self, t_s: float) -> ActuatorSample:
+        """The actuator at ``t_s``: its length, and its rate (0 at rest)."""
+        if self._t_s is None:
+            self._t_s = t_s
+        s_mm, s_dot_mm_s = self._at(t_s)
+        return ActuatorSample(s_mm, s_dot_mm_s, 0.0)
 
 
 class RateEstimator:

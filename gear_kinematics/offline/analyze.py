@@ -109,6 +109,13 @@ class Analysis:
     decoding: DecodeStats
     namespace: str = ''          # the gear's namespace ('' for the root)
     geometry_source: str = ''    # which geometry the model was evaluated with (for the report)
+    fault_levels: LevelTimes | None = None   # 'Fault injection' (command mode): WARN = a fault
+
+    @property
+    def fault_active_s(self) -> float | None:
+        """Time with a fault injected (the Fault injection status WARN), s; None: no status."""
+        faults = self.fault_levels
+        return None if faults is None else faults.warn_s + faults.error_s
 
     @property
     def start_time_s(self) -> float:
@@ -167,6 +174,7 @@ class Analysis:
             'dyad_warn_s': None if dyad is None else dyad.warn_s,
             'dyad_error_s': None if dyad is None else dyad.error_s,
             'input_stale_s': None if inputs is None else inputs.stale_s,
+            'fault_active_s': self.fault_active_s,
             'decoding': {'bulk': self.decoding.bulk, 'generic': self.decoding.generic,
                          'verified': self.decoding.verified},
             'namespace': self.namespace or '/',
@@ -258,7 +266,8 @@ def analyze_recording(recording: Recording, geometry: Geometry) -> Analysis:
       linkage assembles. The criterion is met when gamma_min <= mu_H <= 180 - gamma_min at
       every assembled station and no station has ABC closed but the dyad open (a dead centre
       reached or passed).
-    - Time in each level of the 'Guiding dyad' and 'Actuator input' statuses: see
+    - Time in each level of the 'Guiding dyad' and 'Actuator input' statuses, and the time
+      with a fault injected (the 'Fault injection' status WARN, command mode): see
       :func:`level_times_s`.
 
     Raises
@@ -305,7 +314,8 @@ def analyze_recording(recording: Recording, geometry: Geometry) -> Analysis:
         d2_max_mm=dyad[0], d2_min_mm=dyad[1], mu_H_max_deg=dyad[2], mu_H_min_deg=dyad[3],
         gamma_min_deg=geometry.gamma_min_deg, criterion_met=dyad[4],
         dyad_levels=_status_times(recording, health.DYAD),
-        input_levels=_status_times(recording, health.INPUT), decoding=recording.decoding)
+        input_levels=_status_times(recording, health.INPUT), decoding=recording.decoding,
+        fault_levels=_status_times(recording, health.FAULT_INJECTION))
 
 
 def _dyad_summary(geometry: Geometry, stations: _Stations

@@ -1,7 +1,8 @@
 """The live node: `ros2 run gear_kinematics node` (or `python -m gear_kinematics.ros.node`).
 
-It takes the actuator length (subscribe mode) or generates the stroke (generate mode), and
-for each sample (:meth:`GearKinematicsNode._update`):
+It takes the actuator length (subscribe mode), generates the stroke (generate mode) or
+moves the actuator on the gear lever (command mode), and for each sample
+(:meth:`GearKinematicsNode._update`):
 
 1. solves the linkage once (:func:`~gear_kinematics.model.kinematics.solve_scalar`) and
    converts that state to SI (:func:`~gear_kinematics.wire.si.state_si`);
@@ -12,12 +13,13 @@ for each sample (:meth:`GearKinematicsNode._update`):
 
 In subscribe mode the input loop (ros/input_loop.py) takes every sample waiting; past
 :data:`MAX_BATCH_SOLVED` only the newest is solved, so input faster than the node never builds
-a lag (Input overrun says so).
+a lag (Input overrun says so). The lever, the transit monitor and the faults (command and
+subscribe modes) are ros/command.py's.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 import math
 import sys
 import time
@@ -29,7 +31,7 @@ from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, String
+from std_msgs.msg import Bool, Float64, String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
@@ -46,8 +48,8 @@ from gear_kinematics.model.config import default_config_path, load_geometry
 from gear_kinematics.model.dyad import analyse_dyad
 from gear_kinematics.model.kinematics import d2_mm, ScalarSolution, solve_scalar
 from gear_kinematics.model.topology import MOBILE_JOINTS
+from gear_kinematics.ros import command, parameters, qos
 from gear_kinematics.ros import diagnostics as health
-from gear_kinematics.ros import endpoints, parameters, qos
 from gear_kinematics.ros.input_loop import run_until_signal, TakenByTheLoop
 from gear_kinematics.ros.markers import MechanismMarkers
 from gear_kinematics.ros.sinks import ServedTopic, Sinks
@@ -67,10 +69,10 @@ HARDWARE_ID = 'landing_gear_retraction_linkage'
 
 MARKER_PERIOD_S = 0.1        # markers are decimated to 10 Hz
 _MARKER_PERIOD_NS = int(MARKER_PERIOD_S * 1e9)
-#: input_type -> (message type, topic): a length in m, or a stamped JointState (actuator_ab).
+#: input_type -> (message type, topic, its name): a length in m, or a stamped JointState.
 INPUT_LENGTH, INPUT_JOINT_STATE = parameters.INPUT_LENGTH, parameters.INPUT_JOINT_STATE
-INPUT_TYPES = {INPUT_LENGTH: (Float64, topics.INPUT),
-               INPUT_JOINT_STATE: (JointState, topics.INPUT_JOINT_STATE)}
+INPUT_TYPES = {INPUT_LENGTH: (Float64, topics.INPUT, msgdefs.FLOAT64),
+               INPUT_JOINT_STATE: (JointState, topics.INPUT_JOINT_STATE, msgdefs.JOINT_STATE)}
 STALE_CHECK_PERIOD_S = 0.05
 #: Input samples found waiting at one wake-up that are all solved (a short stall of the
 #: node, samples that waited for it to start); more: only the newest. The larger, the longer
@@ -114,6 +116,8 @@ class GearKinematicsNode(Node):
         for name, hint in self._unknown_parameters:
             self.get_logger().warning(f'unknown parameter {name!r} ignored{hint}')
         self.add_post_set_parameters_callback(self._apply_parameters)
+        self.add_on_set_parameters_callback(lambda params: command.validate(
+            params, self._lever, self.mode if self.configured else None))
         self._ros_clock = self.get_clock()
         self._sim_time = bool(self.get_parameter('use_sim_time').value)
         self.configured = False
@@ -121,8 +125,8 @@ class GearKinematicsNode(Node):
         self._sinks = Sinks(self.get_logger())
         self._window = health.InputWindow(qos.INPUT_DEPTH)
         self._activation_timers: list[Any] = []
-        self._publishers_made: list[Publisher] = []
-        self._qos_events = endpoints.QosEvents()
+        self._endpoints = qos.Endpoints(self, self._set_status)
+        self._lever: command.Lever | None = None
         self._topic_status: TopicStatus | None = None
         self._diagnostics = Updater(self.get_name(), HARDWARE_ID, self._publish_diagnostics,
                                     refresh=self._build_sample_statuses)
@@ -167,21 +171,31 @@ class GearKinematicsNode(Node):
         self._frequency_bounds = parameters.input_rate_bounds(self)
         self._delay_bounds = parameters.input_delay_bounds(self)
 
-        self._pub_joint_states = self._publisher(JointState, topics.JOINT_STATES)
-        self._pub_joints = self._publisher(MultiDOFJointTrajectory, topics.JOINTS)
-        self._pub_markers = self._publisher(MarkerArray, topics.MARKERS)
-        self._pub_diagnostics = self._publisher(DiagnosticArray, topics.DIAGNOSTICS)
-        self._pub_gear_position = self._publisher(String, topics.GEAR_POSITION)
+        publisher = self._publisher
+        self._pub_joint_states = publisher(JointState, topics.JOINT_STATES, msgdefs.JOINT_STATE)
+        self._pub_joints = publisher(MultiDOFJointTrajectory, topics.JOINTS,
+                                     msgdefs.MULTI_DOF_JOINT_TRAJECTORY)
+        self._pub_markers = publisher(MarkerArray, topics.MARKERS, msgdefs.MARKER_ARRAY)
+        self._pub_diagnostics = publisher(DiagnosticArray, topics.DIAGNOSTICS,
+                                          msgdefs.DIAGNOSTIC_ARRAY)
+        self._pub_gear_position = publisher(String, topics.GEAR_POSITION, msgdefs.STRING)
         self._joint_states_topic = self._pub_joint_states.topic_name
         self._joints_topic = self._pub_joints.topic_name
         self._make_templates()
         self._markers = MechanismMarkers(self.geometry, self.frame_id)
-        if self.mode == 'generate':
-            self._pub_input = self._publisher(Float64, topics.INPUT)
+        if self.mode != 'subscribe':  # generate, command: the simulated actuator's length
+            self._pub_input = publisher(Float64, topics.INPUT, msgdefs.FLOAT64)
             self._input_topic = self._pub_input.topic_name
         else:
-            msg_type, topic = INPUT_TYPES[self.input_type]
-            self._input_topic = self.resolve_topic_name(topic)
+            self._input_topic = self.resolve_topic_name(INPUT_TYPES[self.input_type][1])
+        diagnostics = self._diagnostics
+        self._lever = None if self.mode == 'generate' else command.Lever(
+            self.geometry, lambda name: self.get_parameter(name).value,
+            commanded=self.mode == command.COMMAND_MODE,
+            disagree=publisher(Bool, topics.GEAR_DISAGREE, msgdefs.BOOL), hooks=command.Hooks(
+                self.now_ns, self._sinks.record, self._set_status, diagnostics.put,
+                diagnostics.published_level, diagnostics.publish, self._endpoints,
+                self.get_logger().error))
         self._reset_state()
         self.configured = True
         self.get_logger().info(
@@ -197,7 +211,7 @@ class GearKinematicsNode(Node):
         self._last_input_ns: int | None = None
         self._last_s_mm = self.geometry.s0_mm
         self._window = health.InputWindow(qos.INPUT_DEPTH)
-        self._diagnostics.put(self._qos_events.status())
+        self._diagnostics.put(self._endpoints.events.status())
 
     def activate_gear(self, record_path: str) -> None:
         """Start the law or the input, and record to ``record_path`` if set (on_activate).
@@ -208,19 +222,20 @@ class GearKinematicsNode(Node):
             If a QoS override of the input is invalid (one line).
         """
         self._reset_state()
+        if self._lever is not None:
+            self._lever.activate(self)
         timers = self._activation_timers
-        if self.mode == 'generate':
+        if self.mode != 'subscribe':
             self._law_start_ns: int | None = None
             timers.append(self.create_timer(1.0 / self.rate_hz, self._on_generate_tick))
         else:
-            msg_type, topic = INPUT_TYPES[self.input_type]
-            self._input_qos = qos.fresh(qos.input_qos())
-            self.input_subscription = self._endpoint(
+            msg_type, topic, type_name = INPUT_TYPES[self.input_type]
+            self.input_subscription = self._endpoints.subscription(
                 lambda qos_profile, options, events: self.create_subscription(
                     msg_type, topic, _taken_by_the_loop, qos_profile, raw=True,
                     callback_group=TakenByTheLoop(), qos_overriding_options=options,
                     event_callbacks=events),
-                topic, self._input_qos, endpoints.SUBSCRIPTION)
+                topic, qos.input_qos(), type_name)
             self._input_topic = self.input_subscription.topic_name
             self._topic_status = TopicStatus(
                 self._input_topic, self._frequency_bounds,
@@ -257,40 +272,23 @@ class GearKinematicsNode(Node):
             self.destroy_timer(timer)
         self._activation_timers.clear()
         if self.input_subscription is not None:
-            self.destroy_subscription(self.input_subscription)
+            self._endpoints.destroy_subscription(self.input_subscription)
             self.input_subscription = None
+        if self._lever is not None:
+            self._lever.deactivate()
         self._topic_status = None
         self.close()
 
     def cleanup_gear(self) -> None:
         """Release everything configure made (on_cleanup, on_shutdown)."""
         self.deactivate_gear()
-        for publisher in self._publishers_made:
-            self.destroy_publisher(publisher)
-        self._publishers_made.clear()
+        self._endpoints.destroy_publishers()
+        self._lever = None
         self.configured = False
 
-    def _endpoint(self, make: Callable[[Any, Any, Any], Any], topic: str, profile: Any,
-                  kind: str) -> Any:
-        """Make a publisher or subscription with QoS overrides and incompatible-QoS events."""
-        resolved = self.resolve_topic_name(topic)
-
-        def incompatible(total_count: int, policy: str) -> None:
-            line = self._qos_events.incompatible(resolved, kind, total_count, policy)
-            self.get_logger().warning(f'incompatible QoS: {line}')
-            self._set_status(self._qos_events.status())
-
-        return qos.make_endpoint(make, resolved, profile, kind, incompatible)
-
-    def _publisher(self, msg_type: Any, topic: str) -> Publisher:
-        create = self._create_publisher_for_gear
-        publisher: Publisher = self._endpoint(
-            lambda qos_profile, options, events: create(
-                msg_type, topic, qos_profile, qos_overriding_options=options,
-                event_callbacks=events),
-            topic, qos.fresh(qos.PUBLISHED[topic]), endpoints.PUBLISHER)
-        self._publishers_made.append(publisher)
-        return publisher
+    def _publisher(self, msg_type: Any, topic: str, type_name: str) -> Publisher:
+        return self._endpoints.publisher(self._create_publisher_for_gear, msg_type, topic,
+                                         type_name)
 
     def _create_publisher_for_gear(self, *args: Any, **kwargs: Any) -> Publisher:
         """A plain publisher; the managed node makes lifecycle publishers instead."""
@@ -322,6 +320,8 @@ class GearKinematicsNode(Node):
             elif param.name == 'input_timeout_s':
                 self.input_timeout_s = float(param.value)
                 self.estimator.reset_after_s = self.input_timeout_s
+            elif self._lever is not None:  # the transit time, the faults
+                self._lever.apply(param.name, param.value, self.now_ns())
 
     # Inputs -----------------------------------------------------------------------------
 
@@ -329,13 +329,19 @@ class GearKinematicsNode(Node):
         now_ns = self.now_ns()
         if now_ns == 0:  # sim time before the first /clock message
             return
-        if self._law_start_ns is None:
-            self._law_start_ns = now_ns
-        sample = self.law.sample((now_ns - self._law_start_ns) * 1e-9)
+        lever = self._lever
+        if lever is not None:  # command mode: the actuator the lever moves
+            sample = lever.sample(now_ns)
+        else:
+            if self._law_start_ns is None:
+                self._law_start_ns = now_ns
+            sample = self.law.sample((now_ns - self._law_start_ns) * 1e-9)
         data = float64_cdr(sample.s_mm * M_PER_MM)
         self._pub_input.publish(data)
         self._update(now_ns, sample)
         self._sinks.record(self._input_topic, data, now_ns)
+        if lever is not None:
+            lever.check(now_ns)
 
     def now_ns(self) -> int:
         """The node's clock, ns: the system clock unless use_sim_time (then /clock)."""
@@ -412,6 +418,8 @@ class GearKinematicsNode(Node):
 
     def _on_stale_check(self) -> None:
         now_ns = self.now_ns()
+        if self._lever is not None:
+            self._lever.check(now_ns)
         last = self._last_input_ns
         age_s = None if last is None else (now_ns - last) * 1e-9
         if age_s is None or age_s > self.input_timeout_s:
@@ -503,7 +511,10 @@ class GearKinematicsNode(Node):
         self._gear_position = position
         data = string_cdr(position)
         self._pub_gear_position.publish(data)
-        self._sinks.record(self._pub_gear_position.topic_name, data, self.now_ns())
+        now_ns = self.now_ns()
+        self._sinks.record(self._pub_gear_position.topic_name, data, now_ns)
+        if self._lever is not None:
+            self._lever.position(position, now_ns)
 
     # Diagnostics ------------------------------------------------------------------------
 
@@ -545,6 +556,8 @@ class GearKinematicsNode(Node):
             put(self._window.status(reset=True))
         if self._topic_status is not None:  # once per period: each run shifts its window
             put(self._topic_status.run(self.now_ns()))
+        if self._lever is not None:
+            self._lever.tick(self.now_ns())
         self._diagnostics.publish()
 
     def callback_path_median_us(self) -> float | None:
@@ -555,23 +568,7 @@ class GearKinematicsNode(Node):
 
     def served_topics(self) -> list[ServedTopic]:
         """Every topic the node records and serves, with its type and the QoS in force."""
-        outputs = [ServedTopic(pub.topic_name, type_name, pub.qos_profile,
-                               latched=pub is self._pub_gear_position)
-                   for pub, type_name in (
-                       (self._pub_joint_states, msgdefs.JOINT_STATE),
-                       (self._pub_joints, msgdefs.MULTI_DOF_JOINT_TRAJECTORY),
-                       (self._pub_markers, msgdefs.MARKER_ARRAY),
-                       (self._pub_diagnostics, msgdefs.DIAGNOSTIC_ARRAY),
-                       (self._pub_gear_position, msgdefs.STRING))]
-        # The profiles in force: rclpy wrote the QoS overrides into them.
-        if self.mode == 'generate':
-            outputs.append(ServedTopic(self._input_topic, msgdefs.FLOAT64,
-                                       self._pub_input.qos_profile))
-        else:
-            input_type = (msgdefs.JOINT_STATE if self.input_type == INPUT_JOINT_STATE
-                          else msgdefs.FLOAT64)
-            outputs.append(ServedTopic(self._input_topic, input_type, self._input_qos))
-        return outputs
+        return self._endpoints.served()  # rclpy wrote the QoS overrides into the profiles
 
     def parameter_values(self) -> dict[str, Any]:
         """Every parameter's value, by name (recorded as the bag's custom_data)."""

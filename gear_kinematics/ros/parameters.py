@@ -29,6 +29,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from gear_kinematics.errors import GearKinematicsError, ParameterError
+from gear_kinematics.model.actuator import MAX_RATE_SCALE
 from gear_kinematics.ros.updater import DelayBounds, FrequencyBounds
 from gear_kinematics.wire import topics
 
@@ -44,18 +45,23 @@ FLOAT_RANGES: dict[str, tuple[float, float]] = {
     'input_rate.tolerance': (0.0, 0.99),
     'input_delay.min_s': (-3600.0, 3600.0),
     'input_delay.max_s': (-3600.0, 3600.0),
+    'transit_timeout_s': (0.0, 3600.0),
+    'fault.jam_at_mm': (0.0, 1e6),
+    'fault.rate_scale': (0.0, MAX_RATE_SCALE),
     'max_bag_duration_s': (0.0, math.inf),
 }
 #: The integer parameters checked here, and their ranges.
 INTEGER_RANGES: dict[str, tuple[int, int]] = {
     'max_bag_size_bytes': (0, 2**63 - 1),
 }
+#: Float parameters whose lower bound is excluded (their descriptor's range includes it).
+OPEN_BELOW = frozenset({'fault.rate_scale'})
 #: Set at start (plain node) or while unconfigured (managed node) only.
 FIXED_WHILE_CONFIGURED = ('mode', 'config', 'rate_hz', 'record_path', 'rate_window_s',
                           'input_type', 'diagnostic_updater.period', 'input_rate.min_hz',
                           'input_rate.max_hz', 'input_rate.tolerance', 'input_rate.window_size',
                           'input_delay.min_s', 'input_delay.max_s', 'foxglove_port',
-                          'foxglove_host', 'console_status',
+                          'foxglove_host', 'console_status', 'initial_position',
                           'max_bag_duration_s', 'max_bag_size_bytes')
 #: The values of input_type: a length (std_msgs/Float64, m) or a stamped JointState.
 INPUT_LENGTH, INPUT_JOINT_STATE = 'length', 'joint_state'
@@ -63,8 +69,9 @@ INPUT_LENGTH, INPUT_JOINT_STATE = 'length', 'joint_state'
 DIAGNOSTIC_PERIOD_S = 1.0
 #: The parameters whose values are one of a few strings.
 CHOICES: dict[str, tuple[str, ...]] = {
-    'mode': ('generate', 'subscribe'),
+    'mode': ('generate', 'subscribe', 'command'),
     'input_type': (INPUT_LENGTH, INPUT_JOINT_STATE),
+    'initial_position': ('DOWN', 'UP'),
 }
 #: Declared by every rclpy node, not by this package.
 _RCLPY_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
@@ -94,19 +101,21 @@ def _problem(name: str, value: Any) -> str | None:
     """What is wrong with ``value`` for ``name`` (None: nothing this module checks)."""
     if name in FLOAT_RANGES:
         low, high = FLOAT_RANGES[name]
+        open_below = name in OPEN_BELOW
         if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                or not low <= value <= high:
+                or not (low < value if open_below else low <= value) or not value <= high:
             if high == math.inf:
                 return f'expected a number >= {low:g}, got {value!r}'
-            return f'expected a number in [{low:g}, {high:g}], got {value!r}'
+            return (f'expected a number in {"(" if open_below else "["}{low:g}, {high:g}], '
+                    f'got {value!r}')
     if name in INTEGER_RANGES:
         low_int, high_int = INTEGER_RANGES[name]
         if isinstance(value, bool) or not isinstance(value, int) \
                 or not low_int <= value <= high_int:
             return f'expected an integer >= {low_int}, got {value!r}'
     if name in CHOICES and value not in CHOICES[name]:
-        expected = ' or '.join(repr(choice) for choice in CHOICES[name])
-        return f'expected {expected}, got {value!r}'
+        *others, last = (repr(choice) for choice in CHOICES[name])
+        return f'expected {", ".join(others)} or {last}, got {value!r}'
     if name == 'frame_id' and not value:
         return 'must not be empty'
     return None
@@ -164,12 +173,14 @@ def declare(node: Node, *, fixed: bool = True) -> None:
     """
     node.declare_parameter('mode', 'generate', _descriptor(
         'generate: the node runs the stroke law itself; subscribe: it follows its input '
-        '(input_type)', read_only=fixed))
+        '(input_type); command: it moves the actuator on the lever (gear/command)',
+        read_only=fixed))
     node.declare_parameter('config', '', _descriptor(
         'geometry YAML file (mm, deg); empty: the installed landing_gear.yaml',
         read_only=fixed))
     node.declare_parameter('rate_hz', 100.0, _descriptor(
-        'publish rate in generate mode, Hz', read_only=fixed, float_range='rate_hz'))
+        'publish rate in generate and command modes, Hz', read_only=fixed,
+        float_range='rate_hz'))
     node.declare_parameter('hold_s', 1.0, _descriptor(
         'time held at each end of the stroke before moving, s', float_range='hold_s'))
     node.declare_parameter('loop', False, _descriptor(
@@ -218,6 +229,19 @@ def declare(node: Node, *, fixed: bool = True) -> None:
     node.declare_parameter('console_status', 'auto', ParameterDescriptor(
         description='print a status line about once a second: true, false or auto (when '
                     'stdout is a terminal)', read_only=fixed, dynamic_typing=True))
+    node.declare_parameter('initial_position', 'DOWN', _descriptor(
+        'command mode: where the actuator rests at start, DOWN (s0) or UP (the stroke end)',
+        read_only=fixed))
+    node.declare_parameter('transit_timeout_s', 0.0, _descriptor(
+        'command and subscribe modes: time from a lever command to the commanded position '
+        'before a disagree, s; 0: 1.2 x stroke_time_s of the geometry',
+        float_range='transit_timeout_s'))
+    node.declare_parameter('fault.jam_at_mm', 0.0, _descriptor(
+        'command mode: the actuator stops on reaching this length, mm, in either direction, '
+        'until cleared; 0: no jam', float_range='fault.jam_at_mm'))
+    node.declare_parameter('fault.rate_scale', 1.0, _descriptor(
+        'command mode: the actuator moves at this fraction of its rate, (0, 2]',
+        float_range='fault.rate_scale'))
     node.declare_parameter('max_bag_duration_s', 0.0, _descriptor(
         'split the recording: a new file once the open one would span more than this, s; '
         '0: never', read_only=fixed, float_range='max_bag_duration_s'))
@@ -321,6 +345,7 @@ _TYPES: dict[str, Parameter.Type | None] = {
     'record_path': Parameter.Type.STRING, 'input_type': Parameter.Type.STRING,
     'input_rate.window_size': Parameter.Type.INTEGER, 'foxglove_port': None,
     'foxglove_host': Parameter.Type.STRING, 'console_status': None,
+    'initial_position': Parameter.Type.STRING,
     'strict_parameters': Parameter.Type.BOOL, 'max_bag_size_bytes': Parameter.Type.INTEGER,
 }
 _TYPE_WORDS = {Parameter.Type.STRING: 'a string', Parameter.Type.BOOL: 'true or false',

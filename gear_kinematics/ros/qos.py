@@ -25,6 +25,8 @@ from rclpy.event_handler import (
     QoSRequestedIncompatibleQoSInfo,
     SubscriptionEventCallbacks,
 )
+from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -34,9 +36,12 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 from rclpy.qos_overriding_options import InvalidQosOverridesError, QoSOverridingOptions
+from rclpy.subscription import Subscription
 
 from gear_kinematics.errors import GearKinematicsError, one_line
 from gear_kinematics.ros import endpoints
+from gear_kinematics.ros.diagnostics import Status
+from gear_kinematics.ros.sinks import ServedTopic
 from gear_kinematics.wire import topics
 
 #: Depth of the reliable per-sample outputs: one second of a 1 kHz burst.
@@ -54,18 +59,24 @@ RELIABLE_OUTPUT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=OUTPUT_DEPTH
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: The lever subscription (gear/command): reliable and transient local, so a node that
+#: starts late still gets the lever's state; deep enough to record a quick run of commands.
+LEVER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEFAULT_DEPTH,
+                   reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: rclpy's default profile: reliable, volatile, keep last 10.
 DEFAULT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEFAULT_DEPTH,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
 
-#: The QoS of each topic the node publishes (the input in generate mode too).
+#: The QoS of each topic the node publishes (the input in generate and command modes too).
 PUBLISHED: Mapping[str, QoSProfile] = {
     topics.JOINT_STATES: RELIABLE_OUTPUT,
     topics.JOINTS: RELIABLE_OUTPUT,
     topics.MARKERS: DEFAULT,
     topics.DIAGNOSTICS: DEFAULT,
     topics.GEAR_POSITION: LATCHED,
+    topics.GEAR_DISAGREE: LATCHED,
     topics.INPUT: RELIABLE_OUTPUT,
 }
 
@@ -133,3 +144,81 @@ def make_endpoint(make: Callable[[Any, Any, Any], Any], topic: str, profile: Any
         return make(profile, overriding_options(), events)
     except (InvalidQosOverridesError, RuntimeError) as exc:  # rclpy's, for a bad value
         raise GearKinematicsError(f'QoS override for {kind} {topic}: {one_line(exc)}') from None
+
+
+class Endpoints:
+    """A node's publishers and subscriptions, each with its QoS overrides and QoS events.
+
+    Every endpoint is made by :func:`make_endpoint`. An incompatible-QoS event is logged,
+    counted in :attr:`events` and raised as the QoS compatibility status (``on_status``).
+    The endpoints made are kept with their type names and QoS in force: the topics the node
+    records and serves (:meth:`served`), and the publishers it destroys together.
+
+    Parameters
+    ----------
+    node : rclpy Node
+        The node the endpoints belong to (it resolves their topics, its logger logs).
+    on_status : callable
+        ``on_status(status)``: the QoS compatibility status after every event.
+    """
+
+    def __init__(self, node: Node, on_status: Callable[[Status], None]) -> None:
+        self._node = node
+        self._on_status = on_status
+        self.events = endpoints.QosEvents()
+        self.publishers: list[tuple[Publisher, str]] = []
+        self.subscriptions: list[tuple[Subscription, str, QoSProfile]] = []
+
+    def make(self, make: Callable[[Any, Any, Any], Any], topic: str, profile: Any,
+             kind: str) -> Any:
+        """``make(profile, overriding_options, event_callbacks)``: a publisher or subscription."""
+        resolved = self._node.resolve_topic_name(topic)
+
+        def incompatible(total_count: int, policy: str) -> None:
+            line = self.events.incompatible(resolved, kind, total_count, policy)
+            self._node.get_logger().warning(f'incompatible QoS: {line}')
+            self._on_status(self.events.status())
+
+        return make_endpoint(make, resolved, profile, kind, incompatible)
+
+    def publisher(self, create: Callable[..., Publisher], msg_type: Any, topic: str,
+                  type_name: str) -> Publisher:
+        """A publisher of ``type_name`` on ``topic``, QoS of :data:`PUBLISHED`, by ``create``."""
+        publisher: Publisher = self.make(
+            lambda qos_profile, options, events: create(
+                msg_type, topic, qos_profile, qos_overriding_options=options,
+                event_callbacks=events),
+            topic, fresh(PUBLISHED[topic]), endpoints.PUBLISHER)
+        self.publishers.append((publisher, type_name))
+        return publisher
+
+    def subscription(self, make: Callable[[Any, Any, Any], Any], topic: str,
+                     profile: QoSProfile, type_name: str) -> Subscription:
+        """A subscription of ``type_name`` on ``topic`` with ``profile`` (see :meth:`make`)."""
+        profile = fresh(profile)
+        subscription: Subscription = self.make(make, topic, profile, endpoints.SUBSCRIPTION)
+        self.subscriptions.append((subscription, type_name, profile))
+        return subscription
+
+    def served(self) -> list[ServedTopic]:
+        """Every endpoint made, publishers first, with the QoS in force (overrides applied).
+
+        A transient-local publisher (gear/position, gear/disagree) is latched: the live view
+        sends its last message again to each new client, as DDS does to a late subscriber.
+        """
+        served = [ServedTopic(pub.topic_name, type_name, pub.qos_profile, latched=(
+            pub.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL))
+            for pub, type_name in self.publishers]
+        return served + [ServedTopic(sub.topic_name, type_name, profile)
+                         for sub, type_name, profile in self.subscriptions]
+
+    def destroy_subscription(self, subscription: Subscription) -> None:
+        """Destroy a subscription made here."""
+        self.subscriptions = [s for s in self.subscriptions if s[0] is not subscription]
+        self._node.destroy_subscription(subscription)
+
+    def destroy_publishers(self) -> None:
+        """Destroy every publisher made."""
+        for publisher, _ in self.publishers:
+            self._node.destroy_publisher(publisher)
+        self.publishers.clear()

@@ -1,4 +1,4 @@
-"""The node's actuator inputs: the generated stroke law and the rate estimator."""
+"""The node's actuator inputs: the stroke law, the commanded actuator, the rate estimator."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import random
 import pytest
 
 import gear_kinematics as gk
-from gear_kinematics.model.actuator import RateEstimator, StrokeLaw
+from gear_kinematics.model.actuator import CommandedActuator, RateEstimator, StrokeLaw
 
 GEOMETRY = gk.load_geometry()
 
@@ -94,3 +94,110 @@ def test_estimator_running_sums_match_a_direct_fit():
         c2, c1, _ = np.polyfit(tau, np.array([w[1] for w in window]) - s, 2)
         assert got.s_dot_mm_s == pytest.approx(c1, rel=1e-6, abs=1e-6), i
         assert got.s_ddot_mm_s2 == pytest.approx(2.0 * c2, rel=1e-4, abs=1e-3), i
+
+
+STROKE_MM = GEOMETRY.s_end_mm - GEOMETRY.s0_mm
+
+
+def test_commanded_actuator_rests_until_commanded():
+    """From rest at s0 (DOWN) or the stroke end (UP); no command, no motion, s_dot = 0."""
+    down = CommandedActuator(GEOMETRY)
+    assert down.sample(3.0) == (GEOMETRY.s0_mm, 0.0, 0.0)
+    assert down.sample(30.0) == (GEOMETRY.s0_mm, 0.0, 0.0)
+    up = CommandedActuator(GEOMETRY, up=True)
+    assert up.sample(3.0) == (GEOMETRY.s_end_mm, 0.0, 0.0)
+    up.command(4.0, True)              # already there
+    assert up.sample(40.0) == (GEOMETRY.s_end_mm, 0.0, 0.0)
+
+
+def test_commanded_actuator_strokes_at_the_rate_both_ways():
+    """UP extends at +rate to the stroke end in stroke_time_s; DOWN returns at -rate to s0."""
+    act = CommandedActuator(GEOMETRY)
+    act.sample(10.0)
+    act.command(10.0, True)
+    s, s_dot, s_ddot = act.sample(12.0)
+    assert s == pytest.approx(GEOMETRY.s0_mm + 2.0 * GEOMETRY.rate_mm_s)
+    assert s_dot == GEOMETRY.rate_mm_s and s_ddot == 0.0
+    assert act.sample(10.0 + GEOMETRY.stroke_time_s) == (GEOMETRY.s_end_mm, 0.0, 0.0)
+    assert act.sample(100.0) == (GEOMETRY.s_end_mm, 0.0, 0.0)
+    act.command(100.0, False)
+    s, s_dot, _ = act.sample(101.0)
+    assert s == pytest.approx(GEOMETRY.s_end_mm - GEOMETRY.rate_mm_s) and \
+        s_dot == -GEOMETRY.rate_mm_s
+    assert act.sample(100.0 + GEOMETRY.stroke_time_s).s_mm == GEOMETRY.s0_mm
+
+
+def test_commanded_actuator_reverses_from_where_it_is():
+    """A DOWN mid-stroke turns it at s0 + rate x t_reversal; it is back that long after."""
+    act = CommandedActuator(GEOMETRY)
+    act.command(0.0, True)
+    act.command(3.0, False)            # no sample in between: closed form all the same
+    peak = GEOMETRY.s0_mm + 3.0 * GEOMETRY.rate_mm_s
+    s, s_dot, _ = act.sample(3.5)
+    assert s == pytest.approx(peak - 0.5 * GEOMETRY.rate_mm_s)
+    assert s_dot == -GEOMETRY.rate_mm_s
+    assert act.sample(6.0).s_mm == GEOMETRY.s0_mm
+
+
+def test_commanded_actuator_rate_scale():
+    """rate_scale scales the speed, also mid-stroke: the transit takes stroke / (rate x k)."""
+    act = CommandedActuator(GEOMETRY, rate_scale=0.5)
+    act.command(0.0, True)
+    assert act.sample(1.0).s_dot_mm_s == 0.5 * GEOMETRY.rate_mm_s
+    assert act.sample(2.0 * GEOMETRY.stroke_time_s).s_mm == GEOMETRY.s_end_mm
+    assert act.sample(2.0 * GEOMETRY.stroke_time_s - 0.01).s_mm < GEOMETRY.s_end_mm
+    act.command(100.0, False)
+    act.set_rate_scale(101.0, 2.0)     # 0.5 rate for 1 s, then twice the rate
+    s, s_dot, _ = act.sample(102.0)
+    assert s == pytest.approx(GEOMETRY.s_end_mm - 2.5 * GEOMETRY.rate_mm_s)
+    assert s_dot == -2.0 * GEOMETRY.rate_mm_s
+
+
+def test_commanded_actuator_jam_holds_in_either_direction_until_cleared():
+    """A jam stops it on reaching the jam length, whatever it is commanded; cleared, it goes on.
+
+    Also on the way back: a jam set behind the actuator holds it when it comes back.
+    """
+    jam = GEOMETRY.s0_mm + 0.5 * STROKE_MM
+    act = CommandedActuator(GEOMETRY, jam_at_mm=jam)
+    act.command(0.0, True)
+    assert act.sample(0.25 * GEOMETRY.stroke_time_s).s_dot_mm_s > 0.0
+    assert act.sample(GEOMETRY.stroke_time_s) == (jam, 0.0, 0.0)
+    act.command(9.0, False)            # held: no command moves a jammed actuator
+    assert act.sample(20.0) == (jam, 0.0, 0.0)
+    act.command(21.0, True)
+    act.set_jam(22.0, None)            # cleared: on to the commanded end
+    s, s_dot, _ = act.sample(23.0)
+    assert s == pytest.approx(jam + GEOMETRY.rate_mm_s) and s_dot == GEOMETRY.rate_mm_s
+    assert act.sample(40.0).s_mm == GEOMETRY.s_end_mm
+    behind = GEOMETRY.s0_mm + 0.25 * STROKE_MM
+    act.set_jam(41.0, behind)
+    act.command(41.0, False)           # on the way down it meets the jam
+    assert act.sample(60.0) == (behind, 0.0, 0.0)
+
+
+def test_commanded_actuator_refuses_bad_faults():
+    """A rate scale outside (0, 2] or a jam outside the stroke is a ValueError."""
+    for scale in (0.0, -1.0, 2.5, 'fast', True):
+        with pytest.raises(ValueError, match='rate scale'):
+            CommandedActuator(GEOMETRY, rate_scale=scale)
+    act = CommandedActuator(GEOMETRY)
+    with pytest.raises(ValueError, match='rate scale'):
+        act.set_rate_scale(0.0, 0.0)
+    for jam in (GEOMETRY.s0_mm - 1.0, GEOMETRY.s_end_mm + 1.0):
+        with pytest.raises(ValueError, match='within the stroke'):
+            act.set_jam(0.0, jam)
+    assert act.rate_scale == 1.0 and act.jam_at_mm is None   # a refused fault changes nothing
+
+
+def test_commanded_actuator_negative_rate_geometry():
+    """A geometry whose stroke shortens the actuator (rate < 0): UP goes to the shorter end."""
+    import dataclasses
+    short = dataclasses.replace(GEOMETRY, s0_mm=GEOMETRY.s_end_mm,
+                                rate_mm_s=-GEOMETRY.rate_mm_s)
+    act = CommandedActuator(short)
+    act.command(0.0, True)
+    s, s_dot, _ = act.sample(1.0)
+    assert s == pytest.approx(short.s0_mm + short.rate_mm_s) and s_dot == short.rate_mm_s
+    assert act.sample(short.stroke_time_s).s_mm == short.s_end_mm == pytest.approx(
+        GEOMETRY.s0_mm)

@@ -93,7 +93,8 @@ def test_strict_parameters_makes_an_unknown_name_a_start_error(tmp_path):
 
 
 @pytest.mark.parametrize('params, line', [
-    ({'mode': 'subscrib'}, "mode: expected 'generate' or 'subscribe', got 'subscrib'"),
+    ({'mode': 'subscrib'}, "mode: expected 'generate', 'subscribe' or 'command', got "
+                           "'subscrib'"),
     ({'rate_hz': 0.0}, 'rate_hz: expected a number in [0.1, 10000], got 0.0'),
     ({'loop': 'often'}, "loop: expected true or false, got 'often'"),
     ({'foxglove_port': 70000}, 'foxglove_port: '),
