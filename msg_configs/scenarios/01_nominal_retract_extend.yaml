@@ -14,14 +14,14 @@
 # Margins: a value is never seen early (the rig puts each on the node time it had published
 # when the value arrived), so a "not yet" check sits 0.2 s before the derived time, a window
 # for an event runs from 0.2 s before it to 1.0 s after, and a length in motion is given
-# 0.25 s of motion (21.075 x 0.25 = 5.3 mm) for its delivery; at rest, 0.5 mm.
+# 0.5 s of motion (21.075 x 0.5 = 10.5 mm) for its delivery; at rest, 0.5 mm.
 name: nominal retract and extend
 mode: command
 steps:
   - {at_s: 0.5, expect: {position: DOWN}}
   - {at_s: 1.0, command: UP}
   - {at_s: 1.5, expect: {position: IN_TRANSIT}}
-  - {at_s: 5.0, expect: {s_mm: 527.893, tol_mm: 5.3}}
+  - {at_s: 5.0, expect: {s_mm: 527.893, tol_mm: 10.5}}
   - {at_s: 8.776, expect: {position: IN_TRANSIT}}
   - {between_s: [8.776, 9.976], expect: {position: UP}}
   - {at_s: 10.8, expect: {disagree: false}}

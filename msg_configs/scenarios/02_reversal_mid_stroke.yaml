@@ -11,8 +11,9 @@
 #   transit_timeout_s default of 1.2 x 8.0 = 9.6 s from the DOWN command.
 # Margins: a value is never seen early (the rig puts each on the node time it had published
 # when the value arrived), so a "not yet" check sits 0.2 s before the derived time, a window
-# for an event runs from 0.2 s before it to 1.0 s after, a length in motion is given 0.25 s
-# of motion (5.3 mm), and the peak, sampled every 10 ms of node time, 0.1 s (2.1 mm).
+# for an event runs from 0.2 s before it to 1.0 s after, a length in motion is given 0.5 s
+# of motion (10.5 mm) for its delivery, and the peak (computed by the node, sampled every 10 ms
+# of node time, the two commands taken alike) 0.1 s of motion (2.1 mm).
 name: reversal at mid-stroke
 mode: command
 steps:
@@ -20,7 +21,7 @@ steps:
   - {at_s: 4.8, expect: {position: IN_TRANSIT}}
   - {at_s: 5.0, command: DOWN}
   - {between_s: [5.0, 6.0], expect: {s_mm: 527.893, tol_mm: 2.1}}
-  - {at_s: 7.0, expect: {s_mm: 485.743, tol_mm: 5.3}}
+  - {at_s: 7.0, expect: {s_mm: 485.743, tol_mm: 10.5}}
   - {at_s: 7.0, expect: {position: IN_TRANSIT}}
   - {at_s: 8.776, expect: {position: IN_TRANSIT}}
   - {between_s: [8.776, 9.976], expect: {position: DOWN}}

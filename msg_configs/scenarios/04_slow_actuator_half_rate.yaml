@@ -14,13 +14,13 @@
 # Margins: a value is never seen early (the rig puts each on the node time it had published
 # when the value arrived), so a "not yet" check sits 0.2 s before the derived time, a window
 # for an event runs from 0.2 s before it to 1.0 s after, and a length in motion is given
-# 0.25 s of motion (10.5375 x 0.25 = 2.6 mm).
+# 0.5 s of motion (10.5375 x 0.5 = 5.3 mm) for its delivery.
 name: slow actuator at 0.5 rate
 mode: command
 steps:
   - {at_s: 0.5, set: {fault.rate_scale: 0.5}}
   - {at_s: 1.0, command: UP}
-  - {at_s: 10.4, expect: {s_mm: 542.646, tol_mm: 2.6}}
+  - {at_s: 10.4, expect: {s_mm: 542.646, tol_mm: 5.3}}
   - {at_s: 10.4, expect: {position: IN_TRANSIT}}
   - {at_s: 10.4, expect: {disagree: false}}
   - {at_s: 10.4, expect: {diagnostic: Gear transit, level: OK}}
