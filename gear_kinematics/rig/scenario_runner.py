@@ -8,12 +8,13 @@ arrived (the middleware's ``received_timestamp``, on the same system clock): nev
 than the node published it, late by the delivery only.
 
 Once the node is up (every endpoint matched, its parameter services ready, a diagnostics
-array received on the rig's clock) the scenario's time starts. Each step is played when the
-clock reaches its time: the rig first publishes ``/clock`` at exactly that time, then the
-step (a command on ``gear/command``, parameters through the node's parameter services, a
-change of the mock LVDT), so the node takes it at the step's node time even when the rig's
-thread woke late. After the last step the rig stops the node with SIGINT (its pid) and
-judges what it saw (:func:`~gear_kinematics.rig.scenario_verdicts.judge`).
+array received on the rig's clock, a gear position other than FAULT) the scenario's time
+starts. Each step is played when the clock reaches its time: the rig first publishes
+``/clock`` at exactly that time, then the step (a command on ``gear/command``, parameters
+through the node's parameter services, a change of the mock LVDT), so the node takes it at
+the step's node time even when the rig's thread woke late. After the last step the rig stops
+the node with SIGINT (its pid) and judges what it saw
+(:func:`~gear_kinematics.rig.scenario_verdicts.judge`).
 
 In subscribe mode the rig's mock LVDT plays the actuator on ``actuator/length``: it moves
 at the geometry's rate toward the stroke end on UP and toward s0 on DOWN (the same commands

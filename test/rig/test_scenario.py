@@ -14,7 +14,6 @@ import json
 from pathlib import Path
 import subprocess
 import sys
-import time
 
 from junitparser import Error, Failure, JUnitXml
 import pytest
@@ -128,15 +127,16 @@ def test_a_bad_file_exits_2_with_one_line(tmp_path, capsys, what, text, tail):
 
 
 def test_a_directory_with_one_bad_file_runs_none(tmp_path, capsys):
-    """Every file is parsed before any node starts: the bad one is named, exit 2 at once."""
+    """Every file is parsed before any node starts: the bad one is named, exit 2 at once.
+
+    The one line is all of stderr: no 'node started' line came before it.
+    """
     _write(tmp_path, GOOD, 'a.yaml')
     bad = _write(tmp_path, GOOD + '  - {at_s: 0.5, command: DOWN}\n', 'b.yaml')
-    started = time.monotonic()
     assert main(['rig', '--scenario', str(tmp_path), '--keep-domain']) == 2
     err = capsys.readouterr().err
     assert err == (f'gear-kinematics: error: {bad}: step 3: at_s: 0.5 s is in the past: step 2 '
                    'is at 3 s (steps are in time order)\n')
-    assert time.monotonic() - started < 30.0     # no node was started (one takes seconds)
 
 
 def test_two_files_of_one_name_are_refused(tmp_path, capsys):
