@@ -389,15 +389,18 @@ def config_from_text(text: str) -> Config:
         With one line naming the key (or the line of malformed YAML) and what is wrong; the
         caller prefixes where the text came from.
     """
-    return config_from_mapping(_parse_yaml(text))
+    return config_from_mapping(parse_yaml(text))
 
 
 _FLOAT_RANGE_TAGS = ('tag:yaml.org,2002:int', 'tag:yaml.org,2002:float')
 _MERGE_TAG = 'tag:yaml.org,2002:merge'                # a << key: it has no value of its own
 
 
-def _parse_yaml(text: str) -> Any:
-    """One YAML 1.2 document as plain Python data, or ConfigError (one line, no file)."""
+def parse_yaml(text: str) -> Any:
+    """One YAML 1.2 document as plain Python data, or ConfigError (one line, no file).
+
+    The package's one strict YAML reader: geometry files and rig scenarios.
+    """
     yaml = YAML(typ='safe', pure=True)
     yaml.composer.warn_double_anchors = False   # a stderr warning: refused below as one line
     try:

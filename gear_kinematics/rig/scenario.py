@@ -206,9 +206,9 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
     except (OSError, UnicodeDecodeError) as exc:
         raise RigError(f'{file}: cannot read: {exc}') from None
     # The package's one YAML 1.2 reader (duplicate keys, anchors and overflows refused).
-    from gear_kinematics.model.config import _parse_yaml
+    from gear_kinematics.model.config import parse_yaml
     try:
-        data = _parse_yaml(text)
+        data = parse_yaml(text)
         return _scenario(file, data)
     except (ConfigError, RigError) as exc:
         raise RigError(f'{file}: {exc}') from None
