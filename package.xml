@@ -28,7 +28,7 @@
   <!-- The progress bar of long offline commands on a terminal (cli/progress.py). -->
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
-  <!-- The bag reader decompresses MCAP chunks itself (pip's mcap installs both too). -->
+  <!-- mcap decompresses the recordings' chunks with these (pip's mcap installs both too). -->
   <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-lz4</exec_depend>
   <!-- rosbags serializes message objects for the recorder and decodes the payloads the
@@ -38,6 +38,8 @@
   <!-- foxglove-sdk serves the live view (foxglove_port; off by default, imported only when
        on). No rosdep key either: pip, pinned in requirements.txt. -->
   <exec_depend>python3-foxglove-sdk</exec_depend>
+  <!-- JUnit XML of the rig's scenarios (rig --junit); no rosdep key yet: pip. -->
+  <exec_depend>python3-junitparser</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
