@@ -4,7 +4,10 @@
 to every geometry parameter (:mod:`gear_kinematics.model.sensitivity`); ``tolerance`` runs
 the Monte Carlo analysis over the ``tolerances`` section of a geometry file
 (:mod:`gear_kinematics.model.tolerance`); ``dyad --tolerance`` sizes the corrective pair of
-Eq. 38 for a yield. matplotlib is imported only when a plot is asked for.
+Eq. 38 for a yield. With a ``loads`` section in the geometry file, ``sensitivity`` and
+``tolerance`` also report the peak actuator force over the stroke, max |F|
+(:data:`~gear_kinematics.model.sensitivity.PEAK_FORCE`). matplotlib is imported only when a
+plot is asked for.
 """
 
 from __future__ import annotations
@@ -17,12 +20,17 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from gear_kinematics.cli.argtypes import bounded
+from gear_kinematics.cli.loads import DEFAULT_STATIONS as LOADS_STATIONS
 from gear_kinematics.cli.progress import progress
 from gear_kinematics.errors import UsageError
 from gear_kinematics.model.config import Config, load_config, TOLERANCES_CONFIG_NAME
 from gear_kinematics.model.geometry import Geometry
+from gear_kinematics.model.loads import Loads
 from gear_kinematics.model.sensitivity import (
     PARAMETERS,
+    PEAK_FORCE,
+    peak_force_sensitivity,
+    PeakForceSensitivity,
     QUANTITIES,
     scaled_sensitivities,
     Sensitivity,
@@ -31,7 +39,6 @@ from gear_kinematics.model.sensitivity import (
     station_sensitivities,
 )
 from gear_kinematics.model.tolerance import (
-    DISTRIBUTION_KEYS,
     size_dyad_for_yield,
     tolerance_analysis,
     ToleranceReport,
@@ -43,8 +50,12 @@ DEFAULT_SAMPLES = 10_000
 DEFAULT_STATIONS = 500
 DEFAULT_YIELD = 0.9973            # the 3-sigma yield of a normal deviation
 DEFAULT_SIZING_SAMPLES = 100_000
+# The packaged Table 2 geometry with both its tolerances and the example loads.
+LOADS_TOLERANCES_CONFIG_NAME = 'landing_gear_loads_tolerances.yaml'
 _TOLERANCE_CONFIG_HELP = ('geometry YAML with a tolerances section (default: the packaged '
-                          f'{TOLERANCES_CONFIG_NAME})')
+                          f'{TOLERANCES_CONFIG_NAME}); with a loads section too, as the '
+                          f'packaged {LOADS_TOLERANCES_CONFIG_NAME}, it adds the peak '
+                          'actuator force')
 
 
 def _config_with_tolerances(path: str | None) -> tuple[Config, Tolerances]:
@@ -108,6 +119,27 @@ def format_stations(found: Sequence[tuple[Station, Sensitivity]]) -> str:
     return '\n\n'.join(format_sensitivity(st.name, st.t_s, se, same) for st, se, same in groups)
 
 
+def format_peak_force(peak: PeakForceSensitivity) -> str:
+    """The peak actuator force's table: its value, then its derivative per parameter.
+
+    The derivatives share one unit (N per mm or per degree), so the noise floor is taken
+    over the whole column: below :data:`NOISE_FRACTION` of its largest magnitude prints as 0.
+    """
+    width = len(PEAK_FORCE) + 2
+    lines = [f'{PEAK_FORCE}: max |F| over the stroke at {peak.stations} stations (as the '
+             f'loads command evaluates it), reached at t = {peak.t_s:.3f} s, s = '
+             f'{peak.s_mm:.3f} mm (derivatives in N per mm or per degree of the parameter)',
+             f'{"":<14}{PEAK_FORCE:>{width}}', _row('value', [peak.value], [width])]
+    derivatives = denoise([peak.d[p] for p in PARAMETERS])
+    lines += [f'{f"d/d {p}":<14}{v:>{width}.5g}'
+              for p, v in zip(PARAMETERS, derivatives, strict=True)]
+    return '\n'.join(lines)
+
+
+def _peak_force(geometry: Geometry, loads: Loads | None) -> PeakForceSensitivity | None:
+    return None if loads is None else peak_force_sensitivity(geometry, loads, LOADS_STATIONS)
+
+
 def _tornado(geometry: Geometry, tolerances: Tolerances | None, sens: Sensitivity,
              path: str) -> Path:
     from gear_kinematics.offline.figures import plot_tornado
@@ -126,22 +158,24 @@ def run_sensitivity(args: argparse.Namespace) -> int:
     """Run ``gear-kinematics sensitivity``."""
     config = load_config(args.config)
     geometry = config.geometry
+    peak = _peak_force(geometry, config.loads)
+    out: dict[str, Any]
     if args.s_mm is not None:
         sens = sensitivity(geometry, args.s_mm)
-        if args.json:
-            print(json.dumps({'s_mm': sens.s_mm, 'quantities': sens.json_quantities()}))
-        else:
-            print(format_sensitivity('at the given length', None, sens))
+        out = {'s_mm': sens.s_mm, 'quantities': sens.json_quantities()}
+        text = format_sensitivity('at the given length', None, sens)
         wheel_down = sensitivity(geometry, geometry.s0_mm) if args.plot else None
     else:
         found = station_sensitivities(geometry)
-        if args.json:
-            print(json.dumps({'stations': [
-                {'name': st.name, 's_mm': st.s_mm, 'quantities': se.json_quantities()}
-                for st, se in found]}))
-        else:
-            print(format_stations(found))
+        out = {'stations': [
+            {'name': st.name, 's_mm': st.s_mm, 'quantities': se.json_quantities()}
+            for st, se in found]}
+        text = format_stations(found)
         wheel_down = found[0][1]
+    if peak is not None:
+        out[PEAK_FORCE] = peak.json_dict()
+        text += '\n\n' + format_peak_force(peak)
+    print(json.dumps(out) if args.json else text)
     if args.plot and wheel_down is not None:
         _tornado(geometry, config.tolerances, wheel_down, args.plot)
         if not args.json:
@@ -158,6 +192,7 @@ _LABELS = {
     'mu_H_min_deg': ('min mu_H', 'deg'),
     'H_x_mm_at_up': ('H_x at wheel-up', 'mm'),
     'F_y_mm_at_up': ('F_y at wheel-up', 'mm'),
+    PEAK_FORCE: ('peak actuator force max |F|', 'N'),
 }
 
 
@@ -214,7 +249,7 @@ def format_tolerance_report(report: ToleranceReport, config_name: str) -> str:
         f'  {"quantity":<36}{"nominal":>10}{"mean":>10}{"std":>9}{"p0.1":>10}{"p99.9":>10}'
         f'{"worst low":>11}{"worst high":>11}',
     ]
-    for key in DISTRIBUTION_KEYS:
+    for key in report.distributions:
         label, unit = _LABELS[key]
         d = report.distributions[key]
         w = report.worst_case[key]
@@ -222,10 +257,21 @@ def format_tolerance_report(report: ToleranceReport, config_name: str) -> str:
                      f'{_fmt(d["mean"]):>10}{_fmt(d["std"]):>9}{_fmt(d["p0_1"]):>10}'
                      f'{_fmt(d["p99_9"]):>10}{w["low"]:>11.3f}{w["high"]:>11.3f}')
     lines += _bound_notes(report)
-    top = sorted(report.contributions.items(), key=lambda kv: -kv[1])[:5]
     lines.append('  variance of the stretch margin (first order), largest shares: '
-                 + ', '.join(f'{p} {100 * v:.1f} %' for p, v in top))
+                 + _largest_shares(report.contributions))
+    if report.force_peak_contributions is not None:
+        lines += [
+            '  variance of the peak actuator force (first order), largest shares: '
+            + _largest_shares(report.force_peak_contributions),
+            f'  the peak actuator force is max |F| over the {report.stations} stations of each '
+            'geometry; the masses, the centre of mass at wheel-down and the loads are '
+            'held as the file gives them']
     return '\n'.join(lines)
+
+
+def _largest_shares(contributions: dict[str, float]) -> str:
+    top = sorted(contributions.items(), key=lambda kv: -kv[1])[:5]
+    return ', '.join(f'{p} {100 * v:.1f} %' for p, v in top)
 
 
 def _tolerance_plots(report: ToleranceReport, geometry: Geometry, out: str) -> list[Path]:
@@ -266,7 +312,7 @@ def run_tolerance(args: argparse.Namespace) -> int:
     with progress(args.samples, 'tolerance', 'geometry', quiet=args.json) as bar:
         report = tolerance_analysis(config.geometry, tolerances, samples=args.samples,
                                     seed=args.seed, stations=args.stations,
-                                    on_progress=bar.update)
+                                    on_progress=bar.update, loads=config.loads)
     paths = _tolerance_plots(report, config.geometry, args.plot) if args.plot else []
     if args.json:
         print(json.dumps(report.json_dict()))
@@ -361,7 +407,9 @@ def register(sub: Any, config_help: str) -> None:
         'stretch and fold margins and the positions of H and F, with respect to every '
         f'geometry parameter ({", ".join(PARAMETERS)}), per mm or per degree. Without '
         '--s-mm: at wheel-down, the minimum of d2 and the extremes of mu_H. For s0_mm the '
-        'station moves with s0: the derivative is dQ/ds there.')
+        'station moves with s0: the derivative is dQ/ds there. A config with a loads '
+        f'section adds {PEAK_FORCE}, the peak actuator force max |F| over the stroke, and '
+        'its derivatives.')
     sens.add_argument('--config', metavar='F', help=config_help)
     sens.add_argument('--s-mm', metavar='S', default=None,
                       type=bounded(float, low=0.0, low_open=True, what='a length in mm'),
@@ -378,7 +426,9 @@ def register(sub: Any, config_help: str) -> None:
         'each over its own stroke (full state, geometries and stations vectorised '
         'together) and report the fractions that cannot assemble, reach a dead centre or '
         'violate the gamma_min criterion, the distributions of the margins and extremes, '
-        'the first-order worst case and the variance shares of the stretch margin.')
+        'the first-order worst case and the variance shares of the stretch margin. A config '
+        f'with a loads section adds {PEAK_FORCE}, the peak actuator force max |F| over each '
+        'stroke, with its worst case and variance shares.')
     tol.add_argument('--config', metavar='F', help=_TOLERANCE_CONFIG_HELP)
     tol.add_argument('--samples', metavar='N', default=DEFAULT_SAMPLES,
                      type=bounded(int, low=2, what='a whole number'),

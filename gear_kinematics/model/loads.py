@@ -31,7 +31,7 @@ One function of plain arithmetic serves floats (:func:`loads_scalar`, on a
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 import math
 from typing import Any, NamedTuple
@@ -150,39 +150,82 @@ def load_constants(geometry: Geometry, loads: Loads) -> LoadConstants:
         For a point force on a joint that is not a mobile joint (the geometry file's loader
         refuses it first, with its key).
     """
-    forces = dict(loads.point_forces_N)
-    for joint in forces:
-        if joint not in MOBILE_JOINTS:
-            raise ValueError(f'point force on {joint!r}: not a mobile joint '
-                             f'({", ".join(MOBILE_JOINTS)})')
+    _check_joints(loads)
     cx, cy = geometry.C_mm
     wheel_down = solve_scalar(geometry, geometry.s0_mm)
     bx, by = wheel_down.position[_B]
     beta0 = math.atan2(by - cy, bx - cx)
-    cg = loads.block.cg_mm if loads.block.cg_mm is not None else geometry.C_mm
+    offsets = tuple((float(x), float(y)) for x, y in geometry.block_offsets_mm)
+    return _constants(loads, geometry.A_mm, geometry.C_mm, geometry.G_mm, geometry.BC_mm,
+                      geometry.GH_mm, geometry.HI_mm, offsets, math.cos(beta0),
+                      math.sin(beta0))
+
+
+def batch_load_constants(loads: Loads, *, A_mm: tuple[Any, Any], C_mm: tuple[Any, Any],
+                         G_mm: tuple[Any, Any], BC_mm: Any, GH_mm: Any, HI_mm: Any,
+                         block_offsets_mm: Sequence[tuple[Any, Any]],
+                         wheel_down_B_mm: tuple[Any, Any]) -> LoadConstants:
+    """:func:`load_constants` of many geometries at once, in arithmetic only.
+
+    Every argument but ``loads`` may be an array (one value per geometry, shaped to broadcast
+    against the stations, e.g. (geometries, 1)), real or complex: with an infinitesimal
+    imaginary part in a parameter, the constants carry its complex-step derivative.
+    ``block_offsets_mm`` are the block joints' offsets from C at beta = 0 in
+    :data:`~gear_kinematics.model.topology.BLOCK_JOINTS` order, and ``wheel_down_B_mm`` is B
+    at s = s0 (its direction from C fixes the block's frame, as in :func:`load_constants`).
+
+    Raises
+    ------
+    ValueError
+        As :func:`load_constants`.
+    """
+    _check_joints(loads)
+    bx, by = wheel_down_B_mm
+    # cos and sin of the wheel-down block angle from |B - C| = BC: complex-step safe.
+    return _constants(loads, A_mm, C_mm, G_mm, BC_mm, GH_mm, HI_mm, block_offsets_mm,
+                      (bx - C_mm[0]) / BC_mm, (by - C_mm[1]) / BC_mm)
+
+
+def _check_joints(loads: Loads) -> None:
+    for joint, _ in loads.point_forces_N:
+        if joint not in MOBILE_JOINTS:
+            raise ValueError(f'point force on {joint!r}: not a mobile joint '
+                             f'({", ".join(MOBILE_JOINTS)})')
+
+
+def _constants(loads: Loads, a: tuple[Any, Any], c: tuple[Any, Any], g: tuple[Any, Any],
+               bc: Any, gh: Any, hi: Any, offsets: Sequence[tuple[Any, Any]], c0: Any,
+               s0: Any) -> LoadConstants:
+    """The constants from the geometry's numbers, floats or arrays alike (arithmetic only).
+
+    ``c0``, ``s0`` are the cosine and sine of the block angle at wheel-down.
+    """
+    forces = dict(loads.point_forces_N)
+    cx, cy = c
+    cg = loads.block.cg_mm if loads.block.cg_mm is not None else c
     # The centre of mass turned back to beta = 0, the frame of the block offsets.
     dx, dy = (cg[0] - cx) * _M_PER_MM, (cg[1] - cy) * _M_PER_MM
-    c0, s0 = math.cos(beta0), math.sin(beta0)
     ocx, ocy = c0 * dx + s0 * dy, -s0 * dx + c0 * dy
-    k_cross = k_dot = pbx = pby = 0.0
+    k_cross: Any = 0.0
+    k_dot: Any = 0.0
+    pbx: Any = 0.0
+    pby: Any = 0.0
     for joint, (fx, fy) in forces.items():
         if joint in BLOCK_JOINTS:
-            ox, oy = (float(v) * _M_PER_MM
-                      for v in geometry.block_offsets_mm[BLOCK_JOINTS.index(joint)])
+            ox, oy = (v * _M_PER_MM for v in offsets[BLOCK_JOINTS.index(joint)])
             k_cross += ox * fy - oy * fx
             k_dot += ox * fx + oy * fy
             pbx += fx
             pby += fy
     phx, phy = forces.get(DYAD_JOINT, (0.0, 0.0))
     m_b, m_gh, m_hi = loads.block.mass_kg, loads.GH.mass_kg, loads.HI.mass_kg
-    g2 = (geometry.GH_mm * _M_PER_MM) ** 2
-    h2 = (geometry.HI_mm * _M_PER_MM) ** 2
+    g2 = (gh * _M_PER_MM) ** 2
+    h2 = (hi * _M_PER_MM) ** 2
     j_gh = loads.GH.inertia_kg_m2 if loads.GH.inertia_kg_m2 is not None else m_gh * g2 / 12.0
     j_hi = loads.HI.inertia_kg_m2 if loads.HI.inertia_kg_m2 is not None else m_hi * h2 / 12.0
     return LoadConstants(
-        ax_mm=geometry.A_mm[0], ay_mm=geometry.A_mm[1], cx_mm=cx, cy_mm=cy,
-        gx_mm=geometry.G_mm[0], gy_mm=geometry.G_mm[1], b_mm=geometry.BC_mm,
-        b2_mm2=geometry.BC_mm ** 2,
+        ax_mm=a[0], ay_mm=a[1], cx_mm=cx, cy_mm=cy, gx_mm=g[0], gy_mm=g[1], b_mm=bc,
+        b2_mm2=bc ** 2,
         grav_x=loads.gravity_m_s2[0], grav_y=loads.gravity_m_s2[1],
         m_block=m_b, ocx=ocx, ocy=ocy,
         j_block_c=loads.block.inertia_kg_m2 + m_b * (ocx * ocx + ocy * ocy),
@@ -236,7 +279,12 @@ def _newton_euler(k: LoadConstants, sd: Any, b: Any, i: Any, h: Any, vb: Any, vi
     rgy = k.m_gh * (0.5 * ahy - gvy) + qfy
     # The block's moment about C gives F; its forces give R_C.
     ux, uy = b[0] - k.ax_mm, b[1] - k.ay_mm
-    s_len = np.hypot(ux, uy) if isinstance(ux, np.ndarray) else math.hypot(ux, uy)
+    if not isinstance(ux, np.ndarray):
+        s_len = math.hypot(ux, uy)
+    elif np.iscomplexobj(ux):                    # hypot has no complex step; sqrt has
+        s_len = np.sqrt(ux * ux + uy * uy)
+    else:
+        s_len = np.hypot(ux, uy)
     ux, uy = ux / s_len, uy / s_len
     rix, riy = (i[0] - k.cx_mm) * mm, (i[1] - k.cy_mm) * mm
     force = ((k.j_block_c * al_b - grav_moment + (rix * sy - riy * sx) - force_moment)
@@ -286,6 +334,21 @@ def loads_scalar(constants: LoadConstants, state: ScalarSolution) -> ScalarLoads
                         vel[_I], vel[_H], acc[_B], acc[_I], acc[_H])
     force, ra, rc, rg, ph, pi, p_act, p_ext, p_kin = out
     return ScalarLoads(force, (ra, rc, rg), (ph, pi), p_act, p_ext, p_kin)
+
+
+def station_actuator_force(constants: LoadConstants, s_dot_mm_s: Any, position: Any,
+                           velocity: Any, acceleration: Any) -> Any:
+    """F (N) at stations of a kernel state, for floats, arrays or complex steps alike.
+
+    ``position``, ``velocity``, ``acceleration`` are a
+    :class:`~gear_kinematics.model.kernel.StationState`'s, shape (9, 2, *n), rows in
+    :data:`~gear_kinematics.model.topology.STORAGE_ORDER`; ``constants`` (from
+    :func:`batch_load_constants`) broadcast against the stations n. The arithmetic is
+    :func:`solve_loads`'s, so a complex-step state gives dF exactly.
+    """
+    return _newton_euler(constants, s_dot_mm_s, position[_B], position[_I], position[_H],
+                         velocity[_B], velocity[_I], velocity[_H], acceleration[_B],
+                         acceleration[_I], acceleration[_H])[0]
 
 
 @dataclass(frozen=True)

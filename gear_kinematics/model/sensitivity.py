@@ -9,6 +9,11 @@ the imaginary part, exact to rounding (no subtraction, so no step-size trade-off
 A station is an instant of the stroke, s = s0 + rate t, so moving s0 moves the station with
 it: the derivative with respect to ``s0_mm`` is dQ/ds at the station. At wheel-down (s = s0)
 that is the derivative of the wheel-down state.
+
+With the ``loads`` section of a geometry file, :func:`peak_force_sensitivity` differentiates
+the peak actuator force over the stroke, max |F| (:data:`PEAK_FORCE`), the same way: the
+complex step runs on through the Newton-Euler solve of :mod:`gear_kinematics.model.loads`,
+whose arithmetic is complex-safe too.
 """
 
 from __future__ import annotations
@@ -24,6 +29,13 @@ from gear_kinematics.errors import AssemblyError, Loop
 from gear_kinematics.model.dyad import d2_extremes
 from gear_kinematics.model.geometry import block_offsets, BRANCH_SIGN, Geometry, SolverConstants
 from gear_kinematics.model.kernel import solve_stations
+from gear_kinematics.model.loads import (
+    batch_load_constants,
+    LoadConstants,
+    Loads,
+    station_actuator_force,
+    stroke_loads,
+)
 from gear_kinematics.model.topology import BLOCK_JOINTS, DYAD_JOINT, STORAGE_ORDER
 
 FloatArray = npt.NDArray[np.float64]
@@ -45,6 +57,7 @@ STATION_NAMES = ('wheel_down', 'd2_min', 'mu_H_max', 'mu_H_min')
 _STEP = 1e-30                     # the complex step: far below rounding, never subtracted
 _H_ROW = STORAGE_ORDER.index(DYAD_JOINT)
 _F_ROW = STORAGE_ORDER.index('F')
+_B_ROW = STORAGE_ORDER.index('B')
 _FIXED = {'A_x_mm': ('A_mm', 0), 'A_y_mm': ('A_mm', 1), 'C_x_mm': ('C_mm', 0),
           'C_y_mm': ('C_mm', 1), 'G_x_mm': ('G_mm', 0), 'G_y_mm': ('G_mm', 1)}
 
@@ -165,13 +178,7 @@ def sensitivities(geometry: Geometry, s_mm: npt.ArrayLike) -> tuple[Sensitivity,
     s = np.atleast_1d(np.asarray(s_mm, dtype=float))
     if s.ndim != 1 or not np.all(np.isfinite(s)):
         raise ValueError(f's_mm must be finite lengths of shape (K,), got {s_mm!r}')
-    nominal = parameter_values(geometry)
-    rows = len(PARAMETERS)
-    values: dict[str, Any] = {}
-    for i, name in enumerate(PARAMETERS):
-        column = np.full((rows, 1), nominal[name], dtype=complex)
-        column[i] += 1j * _STEP                      # row i differentiates parameter i
-        values[name] = column
+    nominal, values = _stepped(geometry)
     stations = s[None, :] + values['s0_mm'] - nominal['s0_mm']   # the station moves with s0
     state = solve_stations(batch_constants(geometry, values), stations)
     if not state.ok.all():
@@ -188,6 +195,18 @@ def sensitivities(geometry: Geometry, s_mm: npt.ArrayLike) -> tuple[Sensitivity,
             d={q: {p: float(a[i, k].imag / _STEP) for i, p in enumerate(PARAMETERS)}
                for q, a in quantities.items()}))
     return tuple(out)
+
+
+def _stepped(geometry: Geometry) -> tuple[dict[str, float], dict[str, Any]]:
+    """The nominal parameters, and one complex column per parameter with its row stepped."""
+    nominal = parameter_values(geometry)
+    rows = len(PARAMETERS)
+    values: dict[str, Any] = {}
+    for i, name in enumerate(PARAMETERS):
+        column = np.full((rows, 1), nominal[name], dtype=complex)
+        column[i] += 1j * _STEP                      # row i differentiates parameter i
+        values[name] = column
+    return nominal, values
 
 
 def _abc_open(geometry: Geometry, s_mm: float) -> bool:
@@ -252,3 +271,86 @@ def scaled_sensitivities(sens: Sensitivity, quantity: str,
         return dict(d)
     return {p: d[p] * tolerance.get(p, 0.0) for p in PARAMETERS}
 
+
+
+# --- the peak actuator force (a config with loads) ---------------------------------------------
+
+#: The stroke's load output of a config with loads: max |F| over the stroke, in N.
+PEAK_FORCE = 'actuator_force_peak_N'
+#: Stations of the stroke over which the peak is taken when none are given: `loads`' default.
+PEAK_FORCE_STATIONS = 500
+
+
+def batch_stroke_load_constants(values: Mapping[str, Any], constants: SolverConstants,
+                                loads: Loads, wheel_down_B_mm: tuple[Any, Any]
+                                ) -> LoadConstants:
+    """Load constants of many geometries, one per row, as :func:`batch_constants` gives theirs.
+
+    ``values`` are the parameters :func:`batch_constants` turned into ``constants`` (arrays,
+    real or complex, of shape (geometries, 1)); ``wheel_down_B_mm`` is B at each geometry's
+    s0, the same shape.
+    """
+    return batch_load_constants(
+        loads, A_mm=(values['A_x_mm'], values['A_y_mm']),
+        C_mm=(values['C_x_mm'], values['C_y_mm']), G_mm=(values['G_x_mm'], values['G_y_mm']),
+        BC_mm=values['BC_mm'], GH_mm=values['GH_mm'], HI_mm=values['HI_mm'],
+        block_offsets_mm=constants.offsets, wheel_down_B_mm=wheel_down_B_mm)
+
+
+@dataclass(frozen=True)
+class PeakForceSensitivity:
+    """The peak actuator force over the stroke and its derivatives.
+
+    ``value`` is max |F| (N) over ``stations`` instants evenly spaced over the stroke, as
+    `gear-kinematics loads` evaluates it; ``t_s`` and ``s_mm`` are the instant where it is
+    reached; ``d[P]`` is its derivative per mm or per degree of P (N/mm, N/deg).
+    """
+
+    stations: int
+    t_s: float
+    s_mm: float
+    value: float
+    d: Mapping[str, float]
+
+    def json_dict(self) -> dict[str, Any]:
+        """``{"stations", "t_s", "s_mm", "value", "d": {PARAM: dF/dPARAM}}``."""
+        return {'stations': self.stations, 't_s': self.t_s, 's_mm': self.s_mm,
+                'value': self.value, 'd': dict(self.d)}
+
+
+def peak_force_sensitivity(geometry: Geometry, loads: Loads,
+                           stations: int = PEAK_FORCE_STATIONS) -> PeakForceSensitivity:
+    """Exact first-order derivatives of the peak actuator force max |F| over the stroke.
+
+    The peak is taken over :func:`~gear_kinematics.model.loads.stroke_loads`'s ``stations``
+    instants (t evenly spaced over [0, stroke_time_s], s = s0 + rate t). Its derivative is
+    that of |F| at the instant where it is reached (the maximum of finitely many smooth
+    functions, differentiable wherever one station holds it alone), by a complex step through
+    the kernel and the Newton-Euler solve together. The masses, the centre of mass at
+    wheel-down (``cg_mm``, in the file's frame) and the loads are held; as for the stations
+    of :func:`sensitivity`, the instant is held, so s moves with s0.
+
+    Raises
+    ------
+    AssemblyError
+        If the linkage cannot assemble somewhere on the stroke.
+    """
+    t_s, forces = stroke_loads(geometry, loads, stations)
+    magnitude = np.abs(forces.actuator_force_N)
+    at = int(np.argmax(magnitude))
+    _, values = _stepped(geometry)
+    rate = geometry.rate_mm_s
+    # Wheel-down, whose B fixes the block's frame for its centre of mass, and the peak.
+    s = values['s0_mm'] + rate * np.array([[0.0, t_s[at]]])
+    k = batch_constants(geometry, values)
+    state = solve_stations(k, s, rate, 0.0)
+    wheel_down_b = (state.position[_B_ROW, 0, :, :1], state.position[_B_ROW, 1, :, :1])
+    lk = batch_stroke_load_constants(values, k, loads, wheel_down_b)
+    at_peak = np.s_[..., 1:]
+    force = station_actuator_force(lk, rate, state.position[at_peak],
+                                   state.velocity[at_peak], state.acceleration[at_peak])[:, 0]
+    sign = -1.0 if forces.actuator_force_N[at] < 0.0 else 1.0
+    return PeakForceSensitivity(
+        stations=stations, t_s=float(t_s[at]), s_mm=float(forces.s_mm[at]),
+        value=float(magnitude[at]),
+        d={p: sign * float(force[i].imag / _STEP) for i, p in enumerate(PARAMETERS)})

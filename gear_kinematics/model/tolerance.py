@@ -14,6 +14,12 @@ between them at its mid-point. A geometry that cannot assemble somewhere on the 
 sampled length not positive, triangle ABC open at an end of the stroke, the dyad at or past
 a dead centre, or any station failing in the kernel) is counted, and left out of the
 distributions.
+
+With the ``loads`` section of the geometry file, each geometry's peak actuator force max |F|
+over its stroke's stations (:data:`~gear_kinematics.model.sensitivity.PEAK_FORCE`) is one
+more distribution: the Newton-Euler solve of :mod:`gear_kinematics.model.loads` on the same
+kernel state, the masses, the centre of mass at wheel-down and the loads held as the file
+gives them.
 """
 
 from __future__ import annotations
@@ -38,11 +44,15 @@ from gear_kinematics.model.dyad import (
 )
 from gear_kinematics.model.geometry import Geometry
 from gear_kinematics.model.kernel import solve_stations
+from gear_kinematics.model.loads import Loads, station_actuator_force
 from gear_kinematics.model.sensitivity import (
     batch_constants,
+    batch_stroke_load_constants,
     critical_stations,
     parameter_values,
     PARAMETERS,
+    PEAK_FORCE,
+    peak_force_sensitivity,
     Station,
     station_sensitivities,
 )
@@ -66,6 +76,10 @@ DISTRIBUTION_KEYS = {
 JSON_KEYS = ('samples', 'seed', 'assembly_failure_fraction', 'dead_centre_fraction',
              'criterion_violation_fraction', 'violation_time_s', *DISTRIBUTION_KEYS,
              'worst_case', 'contributions')
+#: The keys of `gear-kinematics tolerance --json` for a config with loads: the peak actuator
+#: force's distribution after the others, and its variance shares last.
+LOADS_JSON_KEYS = (*JSON_KEYS[:JSON_KEYS.index('worst_case')], PEAK_FORCE,
+                   *JSON_KEYS[JSON_KEYS.index('worst_case'):], f'{PEAK_FORCE}_contributions')
 #: Geometry-stations per kernel block: about 40 MB of full state.
 BLOCK_STATIONS = 1 << 16
 
@@ -73,6 +87,7 @@ BLOCK_STATIONS = 1 << 16
 _LENGTHS = ('BC_mm', 'CD_mm', 'CI_mm', 'JE_mm', 'EF_mm', 'GH_mm', 'HI_mm', 'KL_mm', 's0_mm')
 _H_ROW = STORAGE_ORDER.index(DYAD_JOINT)
 _F_ROW = STORAGE_ORDER.index('F')
+_B_ROW = STORAGE_ORDER.index('B')
 _BETA = 1                       # row of beta in the kernel's angle arrays (topology.ANGLES)
 _N_BREAKS = 6                   # 0, T and at most four boundary crossings of mu_H
 
@@ -174,10 +189,11 @@ class Outcomes(NamedTuple):
     mu_H_min_deg: FloatArray
     H_x_mm_at_up: FloatArray
     F_y_mm_at_up: FloatArray
+    actuator_force_peak_N: FloatArray   # max |F| over the stations; NaN without loads
 
 
-def evaluate(geometry: Geometry, values: Mapping[str, npt.ArrayLike], stations: int
-             ) -> Outcomes:
+def evaluate(geometry: Geometry, values: Mapping[str, npt.ArrayLike], stations: int,
+             loads: Loads | None = None) -> Outcomes:
     """Solve sampled geometries over their strokes, full state, and reduce to :class:`Outcomes`.
 
     Parameters
@@ -188,6 +204,9 @@ def evaluate(geometry: Geometry, values: Mapping[str, npt.ArrayLike], stations: 
         Every name of :data:`PARAMETERS` -> array of shape (G,), mm or degrees.
     stations : int
         Stations evenly spaced in time over each stroke, ends included (at least 2).
+    loads : Loads, optional
+        The masses and loads of the geometry file: then each geometry's peak actuator force
+        over those stations is solved too (else it is NaN).
     """
     n = np.asarray(values['s0_mm']).shape[0]
     col = _columns(values, slice(0, n))
@@ -215,6 +234,17 @@ def evaluate(geometry: Geometry, values: Mapping[str, npt.ArrayLike], stations: 
     mu_mid = state.mu_H_deg[:, stations + 2:]
     outside = (mu_mid > 180.0 - gamma) | (mu_mid < gamma)
     violation = np.where(assembles, np.sum(np.diff(edges, axis=1) * outside, axis=1), 0.0)
+    peak = np.full(n, np.nan)
+    if loads is not None:
+        # B at wheel-down (the grid's first column, s = s0) fixes the centre of mass's frame.
+        wheel_down = (state.position[_B_ROW, 0, :, :1], state.position[_B_ROW, 1, :, :1])
+        lk = batch_stroke_load_constants(col, k, loads, wheel_down)
+        grid_cols = np.s_[..., :stations]
+        with np.errstate(all='ignore'):          # the rows that do not assemble, masked below
+            force = station_actuator_force(lk, rate, state.position[grid_cols],
+                                           state.velocity[grid_cols],
+                                           state.acceleration[grid_cols])
+        peak = np.where(assembles, np.max(np.abs(force), axis=1), np.nan)
     return Outcomes(
         assembles=assembles,
         dead_centre=rng.abc_ok & ~dyad_ok,
@@ -226,12 +256,14 @@ def evaluate(geometry: Geometry, values: Mapping[str, npt.ArrayLike], stations: 
         # Copies, not views: a view would keep the block's whole state alive.
         H_x_mm_at_up=state.position[_H_ROW, 0, :, stations - 1].copy(),
         F_y_mm_at_up=state.position[_F_ROW, 1, :, stations - 1].copy(),
+        actuator_force_peak_N=peak,
     )
 
 
 def evaluate_streamed(geometry: Geometry, values: Mapping[str, FloatArray], stations: int,
                       block_stations: int = BLOCK_STATIONS,
-                      on_progress: Callable[[int], None] | None = None) -> Outcomes:
+                      on_progress: Callable[[int], None] | None = None, *,
+                      loads: Loads | None = None) -> Outcomes:
     """:func:`evaluate` over blocks of about ``block_stations`` geometry-stations.
 
     ``on_progress``, if given, is called after each block with the number of geometries it
@@ -242,7 +274,7 @@ def evaluate_streamed(geometry: Geometry, values: Mapping[str, FloatArray], stat
     parts = []
     for i in range(0, n, rows):
         parts.append(evaluate(geometry, {p: v[i:i + rows] for p, v in values.items()},
-                              stations))
+                              stations, loads))
         if on_progress is not None:
             on_progress(parts[-1].assembles.shape[0])
     return Outcomes(*(np.concatenate(arrays) for arrays in zip(*parts, strict=True)))
@@ -276,9 +308,15 @@ class ToleranceReport:
     contributions: dict[str, float]
     outcomes: Outcomes               # per sample, for the histograms
     wheel_down_stretch_d: dict[str, float]   # d(stretch margin)/dP at wheel-down
+    # With loads: d(peak actuator force)/dP (N per mm or deg) and its variance shares.
+    force_peak_d: dict[str, float] | None = None
+    force_peak_contributions: dict[str, float] | None = None
 
     def json_dict(self) -> dict[str, Any]:
-        """The object `gear-kinematics tolerance --json` prints: exactly :data:`JSON_KEYS`."""
+        """The object `gear-kinematics tolerance --json` prints.
+
+        Exactly :data:`JSON_KEYS`, or :data:`LOADS_JSON_KEYS` when the analysis had loads.
+        """
         n = self.samples
         out: dict[str, Any] = {
             'samples': n, 'seed': self.seed,
@@ -289,7 +327,10 @@ class ToleranceReport:
             **self.distributions,
             'worst_case': self.worst_case, 'contributions': self.contributions,
         }
-        return {key: out[key] for key in JSON_KEYS}
+        if self.force_peak_contributions is None:
+            return {key: out[key] for key in JSON_KEYS}
+        out[f'{PEAK_FORCE}_contributions'] = self.force_peak_contributions
+        return {key: out[key] for key in LOADS_JSON_KEYS}
 
 
 def sensitivity_stations(geometry: Geometry) -> tuple[Station, ...]:
@@ -301,7 +342,8 @@ def sensitivity_stations(geometry: Geometry) -> tuple[Station, ...]:
 def tolerance_analysis(geometry: Geometry, tolerances: Tolerances, *, samples: int = 10_000,
                        seed: int = 0, stations: int = 500,
                        block_stations: int = BLOCK_STATIONS,
-                       on_progress: Callable[[int], None] | None = None) -> ToleranceReport:
+                       on_progress: Callable[[int], None] | None = None,
+                       loads: Loads | None = None) -> ToleranceReport:
     """Monte Carlo over ``samples`` geometries of ``stations`` each (see the module docstring).
 
     ``on_progress``, if given, is called as the sampled geometries are solved, with the number
@@ -312,18 +354,25 @@ def tolerance_analysis(geometry: Geometry, tolerances: Tolerances, *, samples: i
     worst case is nominal +- sum |dQ/dP| t_P from the exact sensitivities; the
     contributions are each parameter's share (dQ/dP sigma_P)^2 of the first-order variance
     of the wheel-down stretch margin.
+
+    With ``loads`` the peak actuator force over each stroke's stations is one more
+    distribution (:data:`~gear_kinematics.model.sensitivity.PEAK_FORCE`), with its worst case
+    from :func:`~gear_kinematics.model.sensitivity.peak_force_sensitivity` at the same
+    stations and its own variance shares.
     """
     if samples < 2:
         raise ValueError(f'samples must be at least 2, got {samples}')
     if stations < 2:
         raise ValueError(f'stations must be at least 2, got {stations}')
     values = sample_parameters(geometry, tolerances, samples, seed)
-    out = evaluate_streamed(geometry, values, stations, block_stations, on_progress)
+    out = evaluate_streamed(geometry, values, stations, block_stations, on_progress,
+                            loads=loads)
     nominal_values = {p: np.array([v]) for p, v in parameter_values(geometry).items()}
-    nominal = evaluate(geometry, nominal_values, stations)
+    nominal = evaluate(geometry, nominal_values, stations, loads)
     ok = out.assembles
+    keys = (*DISTRIBUTION_KEYS, PEAK_FORCE) if loads is not None else tuple(DISTRIBUTION_KEYS)
     distributions = {key: _summary(getattr(out, key)[ok], float(getattr(nominal, key)[0]))
-                     for key in DISTRIBUTION_KEYS}
+                     for key in keys}
     times = out.violation_time_s[out.criterion_violated]
     violation: dict[str, float | None]
     if times.size:
@@ -342,16 +391,29 @@ def tolerance_analysis(geometry: Geometry, tolerances: Tolerances, *, samples: i
         worst[key] = {'low': centre - spread, 'high': centre + spread}
     d_stretch = dict(sens['wheel_down'].d['stretch_margin_mm'])
     sigma = tolerances.sigma()
-    parts = {p: (d_stretch[p] * sigma[p]) ** 2 for p in PARAMETERS}
-    total = sum(parts.values())
-    contributions = {p: (v / total if total > 0.0 else 0.0) for p, v in parts.items()}
+    contributions = _shares(d_stretch, sigma)
+    d_peak = peak_contributions = None
+    if loads is not None:
+        d_peak = dict(peak_force_sensitivity(geometry, loads, stations).d)
+        spread = sum(abs(d_peak[p]) * tolerances.bounds[p] for p in PARAMETERS)
+        centre = float(nominal.actuator_force_peak_N[0])
+        worst[PEAK_FORCE] = {'low': centre - spread, 'high': centre + spread}
+        peak_contributions = _shares(d_peak, sigma)
     return ToleranceReport(
         samples=samples, seed=seed, stations=stations, tolerances=tolerances,
         assembly_failures=int(np.count_nonzero(~ok)),
         dead_centres=int(np.count_nonzero(out.dead_centre)),
         criterion_violations=int(np.count_nonzero(out.criterion_violated)),
         violation_time_s=violation, distributions=distributions, worst_case=worst,
-        contributions=contributions, outcomes=out, wheel_down_stretch_d=d_stretch)
+        contributions=contributions, outcomes=out, wheel_down_stretch_d=d_stretch,
+        force_peak_d=d_peak, force_peak_contributions=peak_contributions)
+
+
+def _shares(d: Mapping[str, float], sigma: Mapping[str, float]) -> dict[str, float]:
+    """Each parameter's share (dQ/dP sigma_P)^2 of the first-order variance of Q."""
+    parts = {p: (d[p] * sigma[p]) ** 2 for p in PARAMETERS}
+    total = sum(parts.values())
+    return {p: (v / total if total > 0.0 else 0.0) for p, v in parts.items()}
 
 
 @dataclass(frozen=True)

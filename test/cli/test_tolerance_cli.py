@@ -2,7 +2,8 @@
 
 The installed console script is run as a user runs it; its JSON is read back and compared
 with the library, and every bad input gives one line ``gear-kinematics: error: ...`` and
-exit 2.
+exit 2. A config with loads adds the peak actuator force to both commands; one without
+leaves their output as it was.
 """
 
 from __future__ import annotations
@@ -26,12 +27,13 @@ from gear_kinematics.model.config import config_from_mapping, default_config_pat
 from gear_kinematics.model.dyad import analyse_dyad
 from gear_kinematics.model.sensitivity import (
     PARAMETERS,
+    peak_force_sensitivity,
     QUANTITIES,
     sensitivity,
     Station,
     station_sensitivities,
 )
-from gear_kinematics.model.tolerance import JSON_KEYS, tolerance_analysis
+from gear_kinematics.model.tolerance import JSON_KEYS, LOADS_JSON_KEYS, tolerance_analysis
 
 CLI = Path(sys.executable).with_name('gear-kinematics')
 PREFIX = 'gear-kinematics: error: '
@@ -290,3 +292,63 @@ def test_no_worst_low_note_when_samples_do_reach_a_dead_centre() -> None:
     assert 'note:' in format_tolerance_report(report, 'gear.yaml')
     reached = dataclasses.replace(report, dead_centres=1)
     assert 'note:' not in format_tolerance_report(reached, 'gear.yaml')
+
+
+# --- the peak actuator force (a config with loads) ---------------------------------------------
+
+LOADS_TOLERANCES_FILE = default_config_path('landing_gear_loads_tolerances.yaml')
+LOADS_FILE = default_config_path('landing_gear_loads.yaml')
+
+
+def test_sensitivity_reports_the_peak_force_with_loads_only() -> None:
+    """A config with loads adds actuator_force_peak_N; without loads there is no trace of it.
+
+    The JSON object is the library's peak_force_sensitivity over the loads command's 500
+    stations, with the critical stations and with --s-mm alike; the text table shows the
+    value and one derivative per parameter, without float noise.
+    """
+    lib = peak_force_sensitivity(TABLE2, gk.load_config(LOADS_FILE).loads, 500)
+    for extra in ((), ('--s-mm', '500')):
+        out = json.loads(run('sensitivity', '--config', str(LOADS_FILE), '--json',
+                             *extra).stdout)
+        assert list(out)[-1] == 'actuator_force_peak_N'
+        assert out['actuator_force_peak_N'] == json.loads(json.dumps(lib.json_dict()))
+        plain = json.loads(run('sensitivity', '--json', *extra).stdout)
+        assert 'actuator_force_peak_N' not in plain
+        assert {k: v for k, v in out.items() if k != 'actuator_force_peak_N'} == plain
+    text = run('sensitivity', '--config', str(LOADS_FILE)).stdout
+    table = text.split('\n\nactuator_force_peak_N: ')[1].splitlines()
+    assert 'max |F| over the stroke at 500 stations' in table[0]
+    assert 's = 443.593 mm' in table[0]                       # wheel-down holds the peak
+    assert table[2].split() == ['value', '9443.3']
+    assert [row.split()[1] for row in table[3:]] == list(PARAMETERS)
+    assert not NOISE.search(text) and not NEGATIVE_ZERO.search(text)
+    assert 'actuator' not in run('sensitivity').stdout
+
+
+def test_tolerance_reports_the_peak_force_with_loads_only() -> None:
+    """The packaged loads-and-tolerances file adds the peak's row, worst case and shares.
+
+    Its JSON has LOADS_JSON_KEYS and the library's numbers; the plain tolerances file keeps
+    the issue's keys and never mentions the actuator.
+    """
+    args = ('tolerance', '--samples', '400', '--stations', '40', '--seed', '3')
+    result = run(*args, '--config', str(LOADS_TOLERANCES_FILE), '--json')
+    assert result.returncode == 0, result.stderr
+    out = json.loads(result.stdout)
+    assert list(out) == list(LOADS_JSON_KEYS)
+    assert list(out['actuator_force_peak_N']) == SUMMARY_KEYS
+    assert list(out['worst_case']['actuator_force_peak_N']) == ['low', 'high']
+    assert list(out['actuator_force_peak_N_contributions']) == list(PARAMETERS)
+    config = gk.load_config(LOADS_TOLERANCES_FILE)
+    assert config.tolerances is not None
+    lib = tolerance_analysis(config.geometry, config.tolerances, samples=400, seed=3,
+                             stations=40, loads=config.loads)
+    assert out == json.loads(json.dumps(lib.json_dict()))
+    text = run(*args, '--config', str(LOADS_TOLERANCES_FILE)).stdout.splitlines()
+    (row,) = [line for line in text if line.strip().startswith('peak actuator force')]
+    assert row.split()[6] == f'{out["actuator_force_peak_N"]["nominal"]:.3f}'   # after [N]
+    assert any(line.strip().startswith('variance of the peak actuator force') for line in text)
+    plain = run(*args)
+    assert 'actuator' not in plain.stdout
+    assert list(json.loads(run(*args, '--json').stdout)) == ISSUE_KEYS

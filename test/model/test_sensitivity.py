@@ -7,6 +7,10 @@ extrapolated from eps and 2 eps (truncation O(eps^4)), and every derivative of
 :func:`gear_kinematics.model.sensitivity.sensitivity` must agree to a relative 1e-6 where
 the derivative is not tiny, on Table 2, on Table 2 with H on the other branch and on four
 perturbed geometries, at the critical stations and mid-stroke.
+
+The peak actuator force of a config with loads, max |F| over the stroke, is checked against
+central differences of the whole loads pipeline
+(:func:`~gear_kinematics.model.loads.stroke_loads` rerun on each perturbed geometry).
 """
 
 from __future__ import annotations
@@ -18,15 +22,19 @@ import pytest
 from test_independent_solver import _unpack, branch, CASES, newton, TABLE2
 
 import gear_kinematics as gk
+from gear_kinematics.model.config import default_config_path, LOADS_CONFIG_NAME
 from gear_kinematics.model.dyad import analyse_dyad, d2_extremes
+from gear_kinematics.model.loads import Loads, solve_loads, stroke_loads
 from gear_kinematics.model.sensitivity import (
     critical_stations,
     parameter_values,
     PARAMETERS,
+    peak_force_sensitivity,
     QUANTITIES,
     sensitivities,
     sensitivity,
 )
+from gear_kinematics.model.topology import STORAGE_ORDER
 
 EPS = {'mm': 2e-3, 'deg': 2e-4}   # Richardson from eps and 2 eps; rounding ~1e-13 mm / eps
 REL = 1e-6                        # the issue's agreement
@@ -260,3 +268,98 @@ def test_a_failing_row_is_masked_not_raised() -> None:
     assert not state.ok[1, 0]                     # at wheel-down the dyad cannot reach I
     r = gk.solve(TABLE2, s[0])
     assert np.allclose(state.position[:, :, 0], r.position.data, rtol=0, atol=1e-9)
+
+
+# --- the peak actuator force (a config with loads) ---------------------------------------------
+
+LOADS = gk.load_config(default_config_path(LOADS_CONFIG_NAME)).loads
+assert LOADS is not None
+#: Table 2's stroke 20 times faster: F is in tension there, its peak inertial (-121 kN).
+FAST = dataclasses.replace(TABLE2, rate_mm_s=20.0 * TABLE2.rate_mm_s,
+                           stroke_time_s=TABLE2.stroke_time_s / 20.0)
+#: The example loads with the force at L pointing down: the peak moves to wheel-up.
+DOWN_AT_L = dataclasses.replace(LOADS, point_forces_N=(('L', (0.0, -800.0)),))
+PEAK_CASES = {
+    'table2': (TABLE2, LOADS), 'table2-20x': (FAST, LOADS),
+    'table2-down-at-L': (TABLE2, DOWN_AT_L), 'perturbed-1': (CASES['perturbed-1'][0], LOADS),
+}
+PEAK_STATIONS = 200
+PEAK_REL = 1e-7                   # complex step against Richardson central differences
+
+
+def _stroke_peak_N(geometry: gk.Geometry, loads: Loads) -> tuple[float, int]:
+    """The peak |F| of stroke_loads and the station holding it: the loads pipeline itself."""
+    _, forces = stroke_loads(geometry, loads, PEAK_STATIONS)
+    magnitude = np.abs(forces.actuator_force_N)
+    return float(magnitude.max()), int(np.argmax(magnitude))
+
+
+@pytest.mark.parametrize('case', list(PEAK_CASES))
+def test_peak_force_derivatives_match_finite_differences_of_stroke_loads(case: str) -> None:
+    """The complex-step d max|F| / dP equals central differences of stroke_loads' peak.
+
+    The reference is the whole loads pipeline (geometry -> load constants -> kinematics ->
+    Newton-Euler) rerun on each perturbed geometry, s0 moving the whole stroke: Richardson
+    from eps and 2 eps, agreement to 1e-7 of the largest derivative. The cases put the peak
+    at wheel-down in compression, at wheel-down in tension (inertial, 20x stroke) and at
+    wheel-up.
+    """
+    geometry, loads = PEAK_CASES[case]
+    peak = peak_force_sensitivity(geometry, loads, PEAK_STATIONS)
+    value, at = _stroke_peak_N(geometry, loads)
+    assert peak.value == value
+    assert peak.t_s == pytest.approx(geometry.stroke_time_s * at / (PEAK_STATIONS - 1),
+                                     abs=1e-12)
+    numeric = {}
+    for name in PARAMETERS:
+        eps = EPS['deg'] if name.endswith('_deg') else EPS['mm']
+        diffs = []
+        for h in (eps, 2.0 * eps):
+            up, station_up = _stroke_peak_N(_perturbed(geometry, name, h), loads)
+            down, station_down = _stroke_peak_N(_perturbed(geometry, name, -h), loads)
+            assert station_up == station_down == at        # one station holds the peak
+            diffs.append((up - down) / (2.0 * h))
+        numeric[name] = (4.0 * diffs[0] - diffs[1]) / 3.0
+    scale = max(abs(v) for v in numeric.values())
+    for name in PARAMETERS:
+        assert abs(peak.d[name] - numeric[name]) <= PEAK_REL * scale, (case, name)
+    assert list(peak.json_dict()) == ['stations', 't_s', 's_mm', 'value', 'd']
+
+
+def test_peak_force_cases_are_where_the_docstring_says() -> None:
+    """The cases cover both signs of F and both ends of the stroke.
+
+    Table 2: 9443.3 N in compression at wheel-down (docs/loads.md); 20x faster: about -121 kN,
+    in tension, at wheel-down; with L's force pointing down, the peak is at wheel-up.
+    """
+    _, table2 = stroke_loads(TABLE2, LOADS, PEAK_STATIONS)
+    assert np.argmax(np.abs(table2.actuator_force_N)) == 0
+    assert round(float(table2.actuator_force_N[0]), 1) == 9443.3
+    _, fast = stroke_loads(FAST, LOADS, PEAK_STATIONS)
+    assert np.argmax(np.abs(fast.actuator_force_N)) == 0 and fast.actuator_force_N[0] < -1e5
+    _, down = stroke_loads(TABLE2, DOWN_AT_L, PEAK_STATIONS)
+    assert np.argmax(np.abs(down.actuator_force_N)) == PEAK_STATIONS - 1
+
+
+def test_complex_step_forces_are_the_real_forces() -> None:
+    """The complex pass's real part is solve_loads' F at every station, to rounding.
+
+    The batch load constants (arrays, (B - C) / BC for the wheel-down frame) against
+    load_constants (floats, cos and sin of atan2) and the kernel's state against solve's.
+    """
+    from gear_kinematics.model.kernel import solve_stations
+    from gear_kinematics.model.loads import station_actuator_force
+    from gear_kinematics.model.sensitivity import batch_constants, batch_stroke_load_constants
+    t = np.linspace(0.0, TABLE2.stroke_time_s, 60)
+    values = {p: np.array([[v + 1e-30j]]) for p, v in parameter_values(TABLE2).items()}
+    k = batch_constants(TABLE2, values)
+    state = solve_stations(k, values['s0_mm'] + TABLE2.rate_mm_s * t[None, :],
+                           TABLE2.rate_mm_s, 0.0)
+    b = STORAGE_ORDER.index('B')
+    wheel_down = (state.position[b, 0, :, :1], state.position[b, 1, :, :1])   # s = s0
+    lk = batch_stroke_load_constants(values, k, LOADS, wheel_down)
+    force = station_actuator_force(lk, TABLE2.rate_mm_s, state.position, state.velocity,
+                                   state.acceleration)[0]
+    want = solve_loads(TABLE2, LOADS, TABLE2.s_at(t), TABLE2.rate_mm_s).actuator_force_N
+    assert np.iscomplexobj(force)
+    assert np.allclose(force.real, want, rtol=1e-12, atol=0.0)

@@ -5,7 +5,9 @@ Fractions are checked against independent estimates of cases with known answers,
 model, not typed in) against uniform and normal deviations of g and h; a length that may
 come out non-positive; the Eq. (36) region of the corrective pair integrated on a grid. The
 per-geometry reductions are checked against the one-geometry dyad analysis (bisection of
-mu_H on a grid, Section 3.4) on Table 2 and on perturbed geometries.
+mu_H on a grid, Section 3.4) on Table 2 and on perturbed geometries. With loads, each
+geometry's peak actuator force is checked against the loads pipeline on that geometry, and
+its distribution against the first-order prediction of the exact sensitivities.
 """
 
 from __future__ import annotations
@@ -24,10 +26,13 @@ import yaml
 import gear_kinematics as gk
 from gear_kinematics.model.config import config_from_mapping, default_config_path
 from gear_kinematics.model.dyad import analyse_dyad, reach_for_angle_mm
+from gear_kinematics.model.loads import LinkMass, stroke_loads
 from gear_kinematics.model.sensitivity import parameter_values, PARAMETERS, sensitivity
 from gear_kinematics.model.tolerance import (
     evaluate,
     JSON_KEYS,
+    LOADS_JSON_KEYS,
+    sample_parameters,
     size_dyad_for_yield,
     tolerance_analysis,
     Tolerances,
@@ -308,3 +313,130 @@ def test_the_analysis_streams_over_blocks() -> None:
     finally:
         tracemalloc.stop()
     assert peak < full_state_bytes / 8
+
+
+# --- the peak actuator force (a config with loads) ---------------------------------------------
+
+LOADS_TOLERANCES_MAPPING: dict[str, Any] = yaml.safe_load(
+    default_config_path('landing_gear_loads_tolerances.yaml').read_text())
+
+
+def _sampled_geometry(values: dict[str, np.ndarray], i: int) -> gk.Geometry:
+    """Sample i of sample_parameters as a Geometry of its own."""
+    changes: dict[str, Any] = {f'{j}_mm': (float(values[f'{j}_x_mm'][i]),
+                                          float(values[f'{j}_y_mm'][i])) for j in 'ACG'}
+    changes.update({p: float(v[i]) for p, v in values.items() if p[1:3] not in ('_x', '_y')})
+    return dataclasses.replace(TABLE2, **changes)
+
+
+def test_shipped_loads_tolerances_file_is_both_examples() -> None:
+    """msg_configs/landing_gear_loads_tolerances.yaml: Table 2, the shipped tolerances and loads.
+
+    The same geometry, tolerances and loads as landing_gear_tolerances.yaml and
+    landing_gear_loads.yaml, in one file.
+    """
+    config = config_from_mapping(LOADS_TOLERANCES_MAPPING)
+    assert config.geometry == TABLE2
+    assert config.tolerances == config_from_mapping(TOLERANCES_MAPPING).tolerances
+    loads = gk.load_config(default_config_path('landing_gear_loads.yaml')).loads
+    assert loads is not None and config.loads == loads
+
+
+def test_peak_force_per_geometry_is_the_loads_pipeline() -> None:
+    """Each sampled geometry's peak is max |F| of stroke_loads on that geometry, to 1e-12.
+
+    The Monte Carlo solves the forces on its batched kernel state; the reference builds each
+    geometry and runs `gear-kinematics loads`' own path over the same stations.
+    """
+    config = config_from_mapping(LOADS_TOLERANCES_MAPPING)
+    assert config.tolerances is not None and config.loads is not None
+    stations = 60
+    values = sample_parameters(config.geometry, config.tolerances, 40, 3)
+    out = evaluate(config.geometry, values, stations, config.loads)
+    assert out.assembles.all()
+    for i in range(40):
+        _, forces = stroke_loads(_sampled_geometry(values, i), config.loads, stations)
+        want = float(np.max(np.abs(forces.actuator_force_N)))
+        assert out.actuator_force_peak_N[i] == pytest.approx(want, rel=1e-12), i
+    assert np.isnan(evaluate(config.geometry, values, stations).actuator_force_peak_N).all()
+
+
+def _first_order(report: Any, tolerances: Tolerances) -> tuple[float, float, float, float]:
+    """MC mean and std of the peak, and their first-order predictions: nominal, sqrt(sum)."""
+    d, sigma = report.force_peak_d, tolerances.sigma()
+    dist = report.distributions['actuator_force_peak_N']
+    std = math.sqrt(sum((d[p] * sigma[p]) ** 2 for p in PARAMETERS))
+    return dist['mean'], dist['std'], dist['nominal'], std
+
+
+@pytest.mark.parametrize('case', ['massless-dyad', 'tolerances-x0.05'])
+def test_peak_force_distribution_is_the_first_order_prediction(case: str) -> None:
+    """Where F is linear over the tolerances, the MC peak has mean nominal, std sqrt(sum).
+
+    sqrt(sum (dF/dP sigma_P)^2) from the exact sensitivities; both within 4 sampling
+    standard errors (std / sqrt(n) for the mean, std / sqrt(2 n) for the std). Linear: the
+    shipped tolerances with massless dyad links, or the example loads with a twentieth of
+    the shipped tolerances. The worst case brackets every sample.
+    """
+    config = config_from_mapping(LOADS_TOLERANCES_MAPPING)
+    assert config.tolerances is not None and config.loads is not None
+    tolerances, loads = config.tolerances, config.loads
+    if case == 'massless-dyad':
+        loads = dataclasses.replace(loads, GH=LinkMass(0.0), HI=LinkMass(0.0))
+    else:
+        tolerances = Tolerances('normal', 3.0, {p: 0.05 * t
+                                                for p, t in tolerances.bounds.items()})
+    n = 20_000
+    report = tolerance_analysis(config.geometry, tolerances, samples=n, seed=1, stations=20,
+                                loads=loads)
+    mean, std, nominal, predicted = _first_order(report, tolerances)
+    assert abs(mean - nominal) <= 4.0 * predicted / math.sqrt(n)
+    assert abs(std - predicted) <= 4.0 * predicted / math.sqrt(2.0 * n)
+    worst, dist = report.worst_case['actuator_force_peak_N'], report.distributions[
+        'actuator_force_peak_N']
+    assert worst['low'] <= dist['min'] <= dist['max'] <= worst['high']
+
+
+def test_the_dyad_masses_curve_the_peak_force_at_the_shipped_tolerances() -> None:
+    """Shipped example: the mean of the peak sits measurably below nominal (docs/loads.md).
+
+    3.70 mm from its stretch dead centre at wheel-down, the dyad's weight loads I through
+    pin forces that grow as the margin closes: F is curved over the tolerances, the mean is
+    more than 4 standard errors below nominal and the std below its first-order value.
+    """
+    config = config_from_mapping(LOADS_TOLERANCES_MAPPING)
+    assert config.tolerances is not None
+    n = 20_000
+    report = tolerance_analysis(config.geometry, config.tolerances, samples=n, seed=1,
+                                stations=20, loads=config.loads)
+    mean, std, nominal, predicted = _first_order(report, config.tolerances)
+    assert nominal - mean > 4.0 * predicted / math.sqrt(n)
+    assert predicted - std > 4.0 * predicted / math.sqrt(2.0 * n)
+
+
+def test_the_peak_is_an_output_with_loads_only() -> None:
+    """Without loads the report is as before (JSON_KEYS); with loads it adds the peak.
+
+    The peak's distribution follows the others, its worst case joins worst_case and its
+    variance shares (summing to 1) come last; the block size changes nothing.
+    """
+    config = config_from_mapping(LOADS_TOLERANCES_MAPPING)
+    assert config.tolerances is not None
+    plain = tolerance_analysis(config.geometry, config.tolerances, samples=300, seed=9,
+                               stations=30)
+    assert tuple(plain.json_dict()) == JSON_KEYS
+    assert 'actuator_force_peak_N' not in plain.json_dict()['worst_case']
+    assert plain.force_peak_d is None and plain.force_peak_contributions is None
+    a = tolerance_analysis(config.geometry, config.tolerances, samples=300, seed=9,
+                           stations=30, loads=config.loads)
+    b = tolerance_analysis(config.geometry, config.tolerances, samples=300, seed=9,
+                           stations=30, loads=config.loads, block_stations=500)
+    assert json.dumps(a.json_dict()) == json.dumps(b.json_dict())
+    j = a.json_dict()
+    assert tuple(j) == LOADS_JSON_KEYS
+    assert list(j)[:-3] == list(JSON_KEYS[:-2]) + ['actuator_force_peak_N']
+    assert list(j['worst_case']) == [*plain.json_dict()['worst_case'], 'actuator_force_peak_N']
+    assert sum(j['actuator_force_peak_N_contributions'].values()) == pytest.approx(1.0)
+    for key in JSON_KEYS:                                  # the rest is as without loads
+        assert key == 'worst_case' or j[key] == plain.json_dict()[key], key
+    assert j['actuator_force_peak_N']['nominal'] == pytest.approx(9443.293, abs=1e-3)
