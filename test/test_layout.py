@@ -117,6 +117,6 @@ def test_no_private_api_of_the_libraries_nor_process_wide_switches():
 
 
 def test_rclpy_wait_set_used_in_one_place():
-    """rclpy has no public wait set: the one use of its implementation is the input loop."""
+    """The input loop is the one user of rclpy's implementation (no public wait set)."""
     users = [_where(path) for path in MODULES if 'rclpy_implementation' in path.read_text()]
     assert users == ['ros/input_loop.py']
