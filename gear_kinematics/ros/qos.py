@@ -1,8 +1,9 @@
 """The QoS of every topic the node publishes or takes, by topic name (one table).
 
-The node creates its publishers and its input subscription from :data:`PUBLISHED` and
-:func:`input_qos`, and tells the recorder the same profiles, so a bag's
-``offered_qos_profiles`` are what was offered on the wire.
+The node creates its publishers and its subscriptions (the input, the lever) from
+:data:`PUBLISHED`, :func:`input_qos` and :data:`LEVER` through :class:`Endpoints`, which tells
+the recorder the same profiles, so a bag's ``offered_qos_profiles`` are what was offered on
+the wire.
 
 Input queue depth (:data:`INPUT_DEPTH`): the node takes every sample waiting each time it
 wakes, and when more waited than it solves at once it solves only the newest (the newest
