@@ -21,6 +21,12 @@
     # directory to record to (rosbag2 MCAP); empty: no recording. managed_node: one bag per
     # activation, in <record_path>/1, <record_path>/2, ...
     record_path: ''
+    # recording: start a new <name>_<n>.mcap file when the open one spans more than this, s
+    # (rosbag2's --max-bag-duration); 0: off
+    max_bag_duration_s: 0.0
+    # recording: start a new file when the open one reaches this size, bytes
+    # (rosbag2's --max-bag-size); 0: off
+    max_bag_size_bytes: 0
     # subscribe mode: input older than this is STALE, s (0.001-3600)
     input_timeout_s: 0.5
     # subscribe mode: window of the least-squares rate estimator, s (0.001-10)
@@ -68,6 +74,8 @@
       jam_at_mm: 0.0
       # the actuator moves at this fraction of its rate, (0, 2]
       rate_scale: 1.0
+    # an unknown parameter given at start (a typo) is a start error, not only a warning
+    strict_parameters: false
     # the standard parameter: follow /clock; every stamp is then sim time
     use_sim_time: false
     # rclpy's standard parameter (every node): serve ~/get_type_description

@@ -141,15 +141,43 @@ def check_start_values(overrides: dict[str, Any]) -> None:
 
 
 def unknown_parameters(node: Node, overrides: dict[str, Any]) -> list[tuple[str, str]]:
-    """Each override the node does not declare, and a hint: `` (did you mean 'known'?)``."""
+    """Each override the node does not declare, and a hint: `` (did you mean 'known'?)``.
+
+    A QoS override (``qos_overrides.<topic>.publisher|subscription.<policy>``) of one of the
+    node's topics is known: rclpy declares it when the endpoint is made, at configure or
+    activate, and a bad value is then a start error of its own.
+    """
     declared = set(node.list_parameters([], 0).names)
+    own_topics = {node.resolve_topic_name(name) for name in _NODE_TOPICS}
     lowered = {known.lower(): known for known in declared}
     unknown = []
     for name in sorted(set(overrides) - declared):
+        if _qos_override_topic(name) in own_topics:
+            continue
         close = difflib.get_close_matches(name.lower(), list(lowered), n=1, cutoff=0.6)
         hint = f' (did you mean {lowered[close[0]]!r}?)' if close else ''
         unknown.append((name, hint))
     return unknown
+
+
+#: Every topic the node may publish or subscribe, for its QoS overrides.
+_NODE_TOPICS = (topics.INPUT, topics.INPUT_JOINT_STATE, topics.JOINT_STATES, topics.JOINTS,
+                topics.MARKERS, topics.DIAGNOSTICS, topics.GEAR_POSITION, topics.GEAR_COMMAND,
+                topics.GEAR_DISAGREE)
+_QOS_POLICIES = frozenset({'reliability', 'durability', 'history', 'depth', 'deadline',
+                           'lifespan', 'liveliness', 'liveliness_lease_duration'})
+
+
+def _qos_override_topic(name: str) -> str | None:
+    """The topic of ``qos_overrides.<topic>.<publisher|subscription>.<policy>``, else None."""
+    prefix = 'qos_overrides.'
+    if not name.startswith(prefix):
+        return None
+    parts = name[len(prefix):].rsplit('.', 2)
+    if len(parts) != 3 or parts[1] not in ('publisher', 'subscription') \
+            or parts[2] not in _QOS_POLICIES:
+        return None
+    return parts[0]
 
 
 def _descriptor(description: str, *, read_only: bool = False,

@@ -110,3 +110,20 @@ def test_bad_value_line_starts_with_the_parameter(tmp_path, params, line):
     message = fatal[0].split('cannot start: ', 1)[1]
     assert message.startswith(line), out
     assert 'Exception' not in message and 'Reason' not in message
+
+
+def test_qos_overrides_of_the_nodes_topics_are_known(tmp_path):
+    """A QoS override of one of the node's topics is rclpy's to declare: no warning for it.
+
+    One for a topic the node has no endpoint on, or with no such policy, is named.
+    """
+    with node_process(tmp_path, {'console_status': False,
+                                 'qos_overrides./actuator/length.subscription.reliability':
+                                     'reliable',
+                                 'qos_overrides./joint_states.publisher.depth': 20,
+                                 'qos_overrides./nowhere.publisher.depth': 5}) as node:
+        out = _wait_for_line(node, 'generate mode')
+        assert node.alive(), out
+        warnings = [line for line in out.splitlines() if 'unknown parameter' in line]
+        assert len(warnings) == 1, out
+        assert "unknown parameter 'qos_overrides./nowhere.publisher.depth' ignored" in out
