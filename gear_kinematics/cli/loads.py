@@ -8,17 +8,15 @@ s_ddot = 0); the forces are :func:`gear_kinematics.model.loads.solve_loads` of t
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
-import os
 from pathlib import Path
 import sys
-import tempfile
 from typing import Any
 
 import numpy as np
 
 from gear_kinematics.cli.argtypes import bounded
+from gear_kinematics.cli.output import atomic_text_file
 from gear_kinematics.errors import UsageError
 from gear_kinematics.model.config import default_config_path, load_config, LOADS_CONFIG_NAME
 from gear_kinematics.model.loads import LoadSolution, stroke_loads
@@ -41,24 +39,11 @@ def _table(t_s: np.ndarray, solution: LoadSolution, rows: slice) -> np.ndarray:
 
 def write_csv(path: Path, t_s: np.ndarray, solution: LoadSolution) -> None:
     """The CSV of :data:`COLUMNS`, through a temporary file: a failure leaves no torn file."""
-    directory = path.parent if str(path.parent) else Path('.')
-    try:
-        fd, tmp = tempfile.mkstemp(dir=directory, prefix=f'.{path.name}.', suffix='.tmp')
-    except OSError as exc:
-        raise UsageError(f'cannot write {path}: {exc.strerror}') from None
-    try:
-        with os.fdopen(fd, 'w', encoding='utf-8', newline='') as stream:
-            stream.write(','.join(COLUMNS) + '\n')
-            for start in range(0, t_s.shape[0], _CSV_ROWS):
-                rows = slice(start, start + _CSV_ROWS)
-                np.savetxt(stream, _table(t_s, solution, rows), fmt='%.6f', delimiter=',')
-        os.replace(tmp, path)
-    except BaseException as exc:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        if isinstance(exc, OSError):
-            raise UsageError(f'cannot write {path}: {exc.strerror}') from None
-        raise
+    with atomic_text_file(path) as stream:
+        stream.write(','.join(COLUMNS) + '\n')
+        for start in range(0, t_s.shape[0], _CSV_ROWS):
+            rows = slice(start, start + _CSV_ROWS)
+            np.savetxt(stream, _table(t_s, solution, rows), fmt='%.6f', delimiter=',')
 
 
 def summary(solution: LoadSolution, rated_force_N: float | None) -> dict[str, Any]:

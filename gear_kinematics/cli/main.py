@@ -6,18 +6,18 @@ Every error a user can cause prints one line, ``gear-kinematics: error: ...``, a
 from __future__ import annotations
 
 import argparse
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 import contextlib
 import json
 import os
 from pathlib import Path
 import sys
-import tempfile
 from typing import NoReturn, TextIO
 
 import numpy as np
 
 from gear_kinematics.cli.argtypes import bounded
+from gear_kinematics.cli.output import atomic_text_file
 from gear_kinematics.cli.progress import is_terminal, Progress, progress
 from gear_kinematics.errors import GearKinematicsError, UsageError
 from gear_kinematics.model.config import load_geometry
@@ -27,31 +27,6 @@ from gear_kinematics.model.sweep import COLUMNS, stroke_sweep_blocks
 
 EXIT_USAGE = 2
 PROG = 'gear-kinematics'
-
-
-@contextlib.contextmanager
-def _atomic_text_file(path: Path) -> Iterator[TextIO]:
-    """A text stream onto a temporary file that becomes ``path`` when the block ends well.
-
-    Whatever stops the writing (an error, Ctrl-C) leaves no file, torn or whole, at ``path``.
-    """
-    directory = path.parent if str(path.parent) else Path('.')
-    try:
-        fd, tmp = tempfile.mkstemp(dir=directory, prefix=f'.{path.name}.', suffix='.tmp')
-    except OSError as exc:
-        raise UsageError(f'cannot write {path}: {exc.strerror}') from None
-    try:
-        with os.fdopen(fd, 'w', encoding='utf-8', newline='') as stream:
-            yield stream
-        os.replace(tmp, path)
-    except OSError as exc:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise UsageError(f'cannot write {path}: {exc.strerror}') from None
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
 
 
 #: Above this many stations `sweep` shows a progress bar on a terminal.
@@ -75,7 +50,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         if args.out is None:
             _write_sweep(sys.stdout, geometry, args.stations, bar)
         else:
-            with _atomic_text_file(Path(args.out)) as stream:
+            with atomic_text_file(Path(args.out)) as stream:
                 _write_sweep(stream, geometry, args.stations, bar)
     if args.out is not None:
         print(f'wrote {args.stations} stations to {args.out}', file=sys.stderr)
