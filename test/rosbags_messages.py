@@ -19,6 +19,12 @@ JOINT_STATE = 'sensor_msgs/msg/JointState'
 JOINTS = 'trajectory_msgs/msg/MultiDOFJointTrajectory'
 
 
+def golden_cdr(msg: Any, type_name: str) -> bytes:
+    """The CDR rosbags writes, zero-padded to a multiple of 4 bytes as a DDS payload is."""
+    data = bytes(STORE.serialize_cdr(msg, type_name))
+    return data + bytes(-len(data) % 4)
+
+
 def stamp(log_ns: int) -> Any:
     """builtin_interfaces/Time of ``log_ns`` ns since the epoch."""
     return T['builtin_interfaces/msg/Time'](sec=log_ns // 10**9, nanosec=log_ns % 10**9)

@@ -15,29 +15,14 @@ import math
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message
-from rosbags.typesys import get_typestore, Stores
+from rosbags_messages import golden_cdr, header, STORE, T
 
 from gear_kinematics.wire import encode
 from gear_kinematics.wire.decode import float64_value
 
-STORE = get_typestore(Stores.ROS2_JAZZY)
-T = STORE.types
 FRAMES = ['', 'a', 'ab', 'abc', 'gear', 'gear_base', 'gear_base_2', 'fuselage', 'ünïcode']
 NAMES = ('actuator_ab', 'joint_a', 'joint_c', 'joint_g', 'joint_b', 'joint_i', 'joint_h')
 MOBILE = ('B', 'D', 'E', 'F', 'H', 'I', 'J', 'K', 'L')
-
-
-def _header(stamp_ns: int, frame_id: str):
-    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
-    return T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](sec=sec,
-                                                                        nanosec=nanosec),
-                                    frame_id=frame_id)
-
-
-def _rosbags(msg, type_name: str) -> bytes:
-    """The CDR rosbags writes, zero-padded to a multiple of 4 bytes as a DDS payload is."""
-    data = bytes(STORE.serialize_cdr(msg, type_name))
-    return data + bytes(-len(data) % 4)
 
 
 def _values(seed: int, n: int) -> list[float]:
@@ -49,7 +34,7 @@ def test_float64_golden_and_decoded():
     """std_msgs/Float64: 4-byte header + one float64, both endiannesses read back."""
     for value in (0.0, 0.443593, -1.5, math.inf, 1e-300):
         data = encode.float64_cdr(value)
-        assert data == _rosbags(T['std_msgs/msg/Float64'](data=value), 'std_msgs/msg/Float64')
+        assert data == golden_cdr(T['std_msgs/msg/Float64'](data=value), 'std_msgs/msg/Float64')
         assert float64_value(data) == value
         from std_msgs.msg import Float64
         assert deserialize_message(data, Float64).data == value
@@ -68,8 +53,8 @@ def test_joint_state_golden(frame_id):
     for seed, stamp_ns in ((1, 0), (2, 1_765_432_109_876_543_210), (3, 999_999_999)):
         position, velocity = _values(seed, 7), _values(seed + 10, 7)
         data = template.encode(stamp_ns, position, velocity)
-        golden = _rosbags(T['sensor_msgs/msg/JointState'](
-            header=_header(stamp_ns, frame_id), name=list(NAMES),
+        golden = golden_cdr(T['sensor_msgs/msg/JointState'](
+            header=header(stamp_ns, frame_id), name=list(NAMES),
             position=np.array(position), velocity=np.array(velocity),
             effort=np.array([], dtype=np.float64)), 'sensor_msgs/msg/JointState')
         assert data == golden
@@ -101,8 +86,8 @@ def test_joint_trajectory_golden(frame_id):
                 linear=vec(x=a[2 * i], y=a[2 * i + 1], z=0.0), angular=vec(x=0.0, y=0.0, z=0.0))
                 for i in range(9)],
             time_from_start=T['builtin_interfaces/msg/Duration'](sec=0, nanosec=0))
-        golden = _rosbags(T['trajectory_msgs/msg/MultiDOFJointTrajectory'](
-            header=_header(stamp_ns, frame_id), joint_names=list(MOBILE), points=[point]),
+        golden = golden_cdr(T['trajectory_msgs/msg/MultiDOFJointTrajectory'](
+            header=header(stamp_ns, frame_id), joint_names=list(MOBILE), points=[point]),
             'trajectory_msgs/msg/MultiDOFJointTrajectory')
         assert data == golden
         msg = deserialize_message(data, MultiDOFJointTrajectory)

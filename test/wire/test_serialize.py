@@ -9,36 +9,11 @@ given. No ROS graph is needed.
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message
-from rosbags.typesys import get_typestore, Stores
+from rosbags_messages import golden_cdr, header, T
 
 from gear_kinematics.wire import serialize
-
-STORE = get_typestore(Stores.ROS2_JAZZY)
-T = STORE.types
-FRAMES = ['', 'a', 'ab', 'abc', 'gear', 'gear_base', 'gear_base_2', 'fuselage', 'ünïcode']
-NAMES = ('actuator_ab', 'joint_a', 'joint_c', 'joint_g', 'joint_b', 'joint_i', 'joint_h')
-MOBILE = ('B', 'D', 'E', 'F', 'H', 'I', 'J', 'K', 'L')
-
-
-def _header(stamp_ns: int, frame_id: str):
-    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
-    return T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](sec=sec,
-                                                                        nanosec=nanosec),
-                                    frame_id=frame_id)
-
-
-def _rosbags(msg, type_name: str) -> bytes:
-    """The CDR rosbags writes, zero-padded to a multiple of 4 bytes as a DDS payload is."""
-    data = bytes(STORE.serialize_cdr(msg, type_name))
-    return data + bytes(-len(data) % 4)
-
-
-def _values(seed: int, n: int) -> list[float]:
-    rng = np.random.default_rng(seed)
-    return [float(x) for x in rng.normal(0.0, 3.0, n)]
 
 
 @pytest.mark.parametrize('text', ['', 'D', 'UP', 'DOWN', 'IN_TRANSIT', 'FAULT'])
@@ -46,7 +21,7 @@ def test_string_golden(text):
     """std_msgs/String, every gear position and the empty string."""
     from std_msgs.msg import String
     data = serialize.string_cdr(text)
-    assert data == _rosbags(T['std_msgs/msg/String'](data=text), 'std_msgs/msg/String')
+    assert data == golden_cdr(T['std_msgs/msg/String'](data=text), 'std_msgs/msg/String')
     assert deserialize_message(data, String).data == text
 
 
@@ -62,8 +37,8 @@ def test_diagnostic_array_golden():
     ]
     for frame_id in ('', 'ab'):
         data = serialize.diagnostic_array_cdr(1_765_000_000_123_456_789, statuses, frame_id)
-        golden = _rosbags(T['diagnostic_msgs/msg/DiagnosticArray'](
-            header=_header(1_765_000_000_123_456_789, frame_id),
+        golden = golden_cdr(T['diagnostic_msgs/msg/DiagnosticArray'](
+            header=header(1_765_000_000_123_456_789, frame_id),
             status=[T['diagnostic_msgs/msg/DiagnosticStatus'](
                 level=s.level, name=s.name, message=s.message, hardware_id=s.hardware_id,
                 values=[T['diagnostic_msgs/msg/KeyValue'](key=k, value=v) for k, v in s.values])
