@@ -277,6 +277,10 @@ def test_reversal_then_a_jam_to_disagree_and_back_to_agree(tmp_path):
         assert p.spin_until(lambda: gear.status_arrays(FAULT)[-1][1][0] == WARN, WAIT_S)
         jam_up_ns = gear.command('UP')
         gear.step_until(lambda: gear.disagree[-1:] == [True], timeout_s + 1.0)
+        # The disagree and the diagnostics that carry the ERROR are two topics: either may
+        # arrive first. Wait for the status without moving the clock on.
+        assert p.spin_until(lambda: any(s[0] == ERROR for _, s in gear.status_arrays(TRANSIT)),
+                            WAIT_S)
         raised_ns, raised = next((t, s) for t, s in gear.status_arrays(TRANSIT)
                                  if s[0] == ERROR)
         assert (raised_ns - jam_up_ns) * 1e-9 == pytest.approx(timeout_s, abs=TWO_SAMPLES_S)
