@@ -16,9 +16,11 @@ from gear_kinematics.model.topology import FIXED_JOINTS, LinkGroup
 
 RGBA = tuple[float, float, float, float]
 
-__all__ = ['DYAD_LEVEL_COLORS', 'FIXED_JOINT_COLOR', 'GROUP_COLORS', 'JOINT_DIAMETER_M',
-           'LABEL_COLOR', 'LABEL_FONT_PX', 'LABEL_HEIGHT_M', 'LABEL_Z_M', 'LEVEL_NAMES',
-           'LINK_WIDTH_M', 'MARKER_JOINT_COLOR', 'MARKER_LINK_COLOR', 'MOBILE_JOINT_COLOR',
+__all__ = ['ACTUATOR_FORCE_COLOR', 'DYAD_LEVEL_COLORS', 'FIXED_JOINT_COLOR',
+           'FORCE_ARROW_LENGTH_M', 'FORCE_HEAD_DIAMETER_M', 'FORCE_HEAD_LENGTH_M',
+           'FORCE_SHAFT_DIAMETER_M', 'GROUP_COLORS', 'JOINT_DIAMETER_M', 'LABEL_COLOR',
+           'LABEL_FONT_PX', 'LABEL_HEIGHT_M', 'LABEL_Z_M', 'LEVEL_NAMES', 'LINK_WIDTH_M',
+           'MARKER_JOINT_COLOR', 'MARKER_LINK_COLOR', 'MOBILE_JOINT_COLOR', 'REACTION_COLOR',
            'RGBA', 'fixed_joints_m', 'level_name']
 
 # --- links ----------------------------------------------------------------------------------
@@ -50,6 +52,20 @@ LABEL_HEIGHT_M = 0.05
 LABEL_Z_M = 0.03
 #: Size of a label's text in Foxglove (scale-invariant: screen pixels).
 LABEL_FONT_PX = 14.0
+
+# --- forces (with a loads section: the live view's arrows) ---------------------------------
+
+#: The reactions of the ground at A, C and G, drawn from the fixed joint along the force.
+REACTION_COLOR: RGBA = (0.10, 0.80, 0.90, 1.0)
+#: The actuator's force on the block, drawn from B along F u (away from A in compression).
+ACTUATOR_FORCE_COLOR: RGBA = (0.90, 0.20, 0.80, 1.0)
+#: The length of an arrow of the reference force (the largest of the configured stroke), m;
+#: other forces in proportion.
+FORCE_ARROW_LENGTH_M = 0.3
+#: An arrow's shaft diameter, its head's length (shorter arrows: all head) and diameter, m.
+FORCE_SHAFT_DIAMETER_M = 0.008
+FORCE_HEAD_LENGTH_M = 0.04
+FORCE_HEAD_DIAMETER_M = 0.025
 
 # --- diagnostic levels ----------------------------------------------------------------------
 

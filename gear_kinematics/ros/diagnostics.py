@@ -31,6 +31,7 @@ OVERRUN = 'Input overrun'
 GEAR_TRANSIT = 'Gear transit'
 GEAR_COMMAND = 'Gear command'
 FAULT_INJECTION = 'Fault injection'
+ACTUATOR_LOAD = 'Actuator load'
 
 
 class Status(NamedTuple):
@@ -123,6 +124,31 @@ def transmission_b_status(geometry: Geometry, mu_B_deg: float) -> Status:
                       ('mu_B_rad', _fmt(mu_B_deg * RAD_PER_DEG)),
                       ('gamma_min_margin_rad', _fmt(margin_deg * RAD_PER_DEG)),
                   ))
+
+
+def actuator_load_level(force_N: float, rated_force_N: float | None) -> int:
+    """WARN when |F| exceeds the rated force (in compression or in tension), else OK."""
+    return WARN if rated_force_N is not None and abs(force_N) > rated_force_N else OK
+
+
+def actuator_load_status(force_N: float, rated_force_N: float | None) -> Status:
+    """The actuator's force F (N, positive in compression) against its rated force.
+
+    OK within the rating or with none set (``rated_force_N`` None: its value is ``nan``),
+    WARN above it.
+    """
+    sense = 'compression' if force_N >= 0.0 else 'tension'
+    values = (('force_N', _fmt(force_N)),
+              ('rated_force_N', 'nan' if rated_force_N is None else _fmt(rated_force_N)))
+    head = f'actuator force {force_N:.1f} N ({sense})'
+    if rated_force_N is None:
+        return Status(ACTUATOR_LOAD, OK, f'{head}, no rated force set', values)
+    share = 100.0 * abs(force_N) / rated_force_N       # the rated force is positive
+    if actuator_load_level(force_N, rated_force_N) == WARN:
+        return Status(ACTUATOR_LOAD, WARN, f'{head} above the rated {rated_force_N:g} N '
+                      f'({share:.1f} % of it)', values)
+    return Status(ACTUATOR_LOAD, OK, f'{head}, {share:.1f} % of the rated {rated_force_N:g} N',
+                  values)
 
 
 DOWN, IN_TRANSIT, UP, FAULT = 'DOWN', 'IN_TRANSIT', 'UP', 'FAULT'

@@ -7,7 +7,10 @@ It serves, to any number of Foxglove clients:
 - ``/mechanism/scene`` (``foxglove.SceneUpdate``): one entity per link of
   :data:`~gear_kinematics.model.topology.LINKS` (a line coloured by its group, the guiding
   dyad by its diagnostic level) and one per joint (a sphere and its label), in ``frame_id``,
-  drawn as :mod:`gear_kinematics.presentation` says (as are the RViz markers);
+  drawn as :mod:`gear_kinematics.presentation` says (as are the RViz markers); with loads
+  also an arrow per force: the reactions at A, C and G from their joints, the actuator's
+  force on the block from B, each :data:`~gear_kinematics.presentation.FORCE_ARROW_LENGTH_M`
+  long at :attr:`LiveView.reference_force_N`;
 - ``/mechanism/transforms`` (``foxglove.FrameTransforms``): a frame ``<frame_id>/<P>`` at
   every mobile joint P, child of ``frame_id``, so the 3D panel has the frame tree;
 - ``/mechanism/dyad`` (JSON): mu_H, the gamma_min band and the dead-centre margins as plain
@@ -32,6 +35,7 @@ from typing import NamedTuple, Protocol
 import foxglove
 from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
 from foxglove.messages import (
+    ArrowPrimitive,
     Color,
     FrameTransform,
     FrameTransforms,
@@ -52,11 +56,17 @@ from foxglove.websocket import Capability, ChannelView, Client, ServerListener, 
 
 from gear_kinematics.errors import LiveViewError
 from gear_kinematics.model.geometry import Geometry
-from gear_kinematics.model.topology import LINKS, MOBILE_JOINTS
+from gear_kinematics.model.loads import ScalarLoads
+from gear_kinematics.model.topology import FIXED_JOINTS, LINKS, MOBILE_JOINTS
 from gear_kinematics.presentation import (
+    ACTUATOR_FORCE_COLOR,
     DYAD_LEVEL_COLORS,
     FIXED_JOINT_COLOR,
     fixed_joints_m,
+    FORCE_ARROW_LENGTH_M,
+    FORCE_HEAD_DIAMETER_M,
+    FORCE_HEAD_LENGTH_M,
+    FORCE_SHAFT_DIAMETER_M,
     GROUP_COLORS,
     JOINT_DIAMETER_M,
     LABEL_COLOR,
@@ -65,6 +75,7 @@ from gear_kinematics.presentation import (
     level_name,
     LINK_WIDTH_M,
     MOBILE_JOINT_COLOR,
+    REACTION_COLOR,
     RGBA,
 )
 from gear_kinematics.wire import msgdefs
@@ -244,6 +255,8 @@ class _SceneStyles:
         self.label_color = _color(LABEL_COLOR)
         self.joint_size = Vector3(x=JOINT_DIAMETER_M, y=JOINT_DIAMETER_M, z=JOINT_DIAMETER_M)
         self.identity = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+        self.reaction_color = _color(REACTION_COLOR)
+        self.actuator_force_color = _color(ACTUATOR_FORCE_COLOR)
 
 
 class LiveView:
@@ -270,11 +283,18 @@ class LiveView:
     ------
     LiveViewError
         If the server cannot bind ``host:port`` (one line naming both and the reason).
+
+    Attributes
+    ----------
+    reference_force_N : float
+        The force the scene draws :data:`~gear_kinematics.presentation.FORCE_ARROW_LENGTH_M`
+        long (with loads; the node sets the largest of its stroke), N.
     """
 
     def __init__(self, *, host: str, port: int, topics: Sequence[LiveTopic], frame_id: str,
                  geometry: Geometry, log: Callable[[int, str], None] | None = None) -> None:
         self.frame_id = frame_id
+        self.reference_force_N = 1e4
         self._geometry = geometry
         self._fixed_m = fixed_joints_m(geometry)
         self._context = foxglove.Context()
@@ -342,7 +362,7 @@ class LiveView:
             channel.log(payload, log_time=log_time_ns)
 
     def update(self, state: StateSI, dyad_level: int, log_time_ns: int,
-               stamp_ns: int | None = None) -> None:
+               stamp_ns: int | None = None, loads: ScalarLoads | None = None) -> None:
         """Serve the mechanism at one sample: the dyad numbers, and the scene at 10 Hz.
 
         Parameters
@@ -356,6 +376,8 @@ class LiveView:
         stamp_ns : int, optional
             The stamp of the sample's messages (a stamped input's own), ns; the scene's
             entities and the dyad numbers carry it. Default: ``log_time_ns``.
+        loads : ScalarLoads, optional
+            The sample's forces (with a loads section): the scene draws them as arrows.
         """
         if self._server is None:
             return
@@ -375,7 +397,8 @@ class LiveView:
             return
         positions = self._positions_m(state)
         if self._scene.has_sinks():
-            self._scene.log(self.scene(positions, dyad_level, stamp), log_time=log_time_ns)
+            self._scene.log(self.scene(positions, dyad_level, stamp, loads),
+                            log_time=log_time_ns)
         if self._transforms.has_sinks():
             self._transforms.log(self.transforms(positions, stamp), log_time=log_time_ns)
 
@@ -419,7 +442,7 @@ class LiveView:
         }
 
     def scene(self, positions_m: dict[str, tuple[float, float]], dyad_level: int,
-              stamp_ns: int) -> SceneUpdate:
+              stamp_ns: int, loads: ScalarLoads | None = None) -> SceneUpdate:
         """The SceneUpdate of the mechanism at one sample.
 
         Parameters
@@ -430,11 +453,15 @@ class LiveView:
             The dyad's diagnostic level, which colours its links.
         stamp_ns : int
             The stamp of the entities, ns.
+        loads : ScalarLoads, optional
+            The forces at the sample (N), drawn as arrows.
 
         Returns
         -------
         SceneUpdate
-            Entities ``link/<a><b>`` (one per link) and ``joint/<P>`` (one per joint).
+            Entities ``link/<a><b>`` (one per link) and ``joint/<P>`` (one per joint); with
+            ``loads`` also ``reaction/<A|C|G>`` and ``force/actuator`` (one arrow each, its
+            metadata the force's ``fx_N`` and ``fy_N``).
         """
         stamp = _timestamp(stamp_ns)
         frame = self.frame_id
@@ -465,7 +492,39 @@ class LiveView:
                               orientation=style.identity),
                     billboard=True, font_size=LABEL_FONT_PX, scale_invariant=True,
                     color=style.label_color, text=name)]))
+        if loads is not None:
+            entities += self._force_arrows(positions_m, loads, stamp)
         return SceneUpdate(entities=entities)
+
+    def _force_arrows(self, positions_m: dict[str, tuple[float, float]], loads: ScalarLoads,
+                      stamp: Timestamp) -> list[SceneEntity]:
+        """An arrow per reaction (from its fixed joint) and the actuator force (from B)."""
+        style = self._styles
+        (ax, ay), (bx, by) = positions_m['A'], positions_m['B']
+        span = math.hypot(bx - ax, by - ay)
+        force = loads.actuator_force_N
+        arrows = [(f'reaction/{joint}', joint, xy, style.reaction_color)
+                  for joint, xy in zip(FIXED_JOINTS, loads.reaction_N, strict=True)]
+        arrows.append(('force/actuator', 'B', (force * (bx - ax) / span,
+                                               force * (by - ay) / span),
+                       style.actuator_force_color))
+        m_per_n = FORCE_ARROW_LENGTH_M / self.reference_force_N
+        entities = []
+        for entity_id, at, (fx, fy), color in arrows:
+            length = math.hypot(fx, fy) * m_per_n
+            head = min(FORCE_HEAD_LENGTH_M, length)
+            half = 0.5 * math.atan2(fy, fx)              # about z: +x turned onto the force
+            x, y = positions_m[at]
+            entities.append(SceneEntity(
+                timestamp=stamp, frame_id=self.frame_id, id=entity_id, frame_locked=True,
+                metadata=[KeyValuePair(key='fx_N', value=f'{fx:.6g}'),
+                          KeyValuePair(key='fy_N', value=f'{fy:.6g}')],
+                arrows=[ArrowPrimitive(
+                    pose=Pose(position=Vector3(x=x, y=y, z=0.0), orientation=Quaternion(
+                        x=0.0, y=0.0, z=math.sin(half), w=math.cos(half))),
+                    shaft_length=length - head, shaft_diameter=FORCE_SHAFT_DIAMETER_M,
+                    head_length=head, head_diameter=FORCE_HEAD_DIAMETER_M, color=color)]))
+        return entities
 
     def transforms(self, positions_m: dict[str, tuple[float, float]],
                    stamp_ns: int) -> FrameTransforms:

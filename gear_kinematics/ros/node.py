@@ -6,8 +6,10 @@ moves the actuator on the gear lever (command mode), and for each sample
 
 1. solves the linkage once (:func:`~gear_kinematics.model.kinematics.solve_scalar`) and
    converts that state to SI (:func:`~gear_kinematics.wire.si.state_si`);
-2. encodes joint_states and mechanism/joints from it (the templates of wire/encode.py),
-   publishes those bytes raw and records the same bytes (ros/sinks.py);
+2. encodes joint_states and mechanism/joints from it (ros/samples.py, the templates of
+   wire/encode.py), publishes those bytes raw and records the same bytes (ros/sinks.py); with
+   a ``loads`` section in the geometry file also the forces (ros/loads.py): F in
+   joint_states' effort and the reactions at A, C and G;
 3. hands the same state to the markers (10 Hz), the live view and the status line, and the
    levels to the diagnostics (ros/updater.py's Updater).
 
@@ -32,7 +34,6 @@ from rclpy.publisher import Publisher
 from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, String
-from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from gear_kinematics.errors import (
@@ -44,25 +45,25 @@ from gear_kinematics.errors import (
     ParameterError,
 )
 from gear_kinematics.model.actuator import ActuatorSample, RateEstimator, StrokeLaw
-from gear_kinematics.model.config import default_config_path, load_geometry
+from gear_kinematics.model.config import default_config_path, load_config
 from gear_kinematics.model.dyad import analyse_dyad
 from gear_kinematics.model.kinematics import d2_mm, ScalarSolution, solve_scalar
-from gear_kinematics.model.topology import MOBILE_JOINTS
 from gear_kinematics.ros import command, parameters, qos
 from gear_kinematics.ros import diagnostics as health
 from gear_kinematics.ros.input_loop import run_until_signal, TakenByTheLoop
 from gear_kinematics.ros.markers import MechanismMarkers
+from gear_kinematics.ros.samples import SampleTopics
 from gear_kinematics.ros.sinks import ServedTopic, Sinks
 from gear_kinematics.ros.updater import TopicStatus, Updater
 from gear_kinematics.wire import msgdefs, topics
 from gear_kinematics.wire.decode import read_input
-from gear_kinematics.wire.encode import float64_cdr, JointStateTemplate, JointTrajectoryTemplate
+from gear_kinematics.wire.encode import float64_cdr
 from gear_kinematics.wire.serialize import (
     diagnostic_array_cdr,
     DiagnosticStatusData,
     string_cdr,
 )
-from gear_kinematics.wire.si import JOINT_NAMES, M_PER_MM, state_si
+from gear_kinematics.wire.si import M_PER_MM, state_si
 
 NODE_NAME = 'gear_kinematics'
 HARDWARE_ID = 'landing_gear_retraction_linkage'
@@ -142,8 +143,8 @@ class GearKinematicsNode(Node):
         Raises
         ------
         GearKinematicsError
-            If the geometry file cannot be loaded, a QoS override is invalid, or a parameter
-            is unknown and ``strict_parameters`` is set (one line).
+            If the geometry file (its ``loads`` section too) cannot be loaded, a QoS override
+            is invalid, or a parameter is unknown and ``strict_parameters`` is set (one line).
         """
         if self._unknown_parameters and self.get_parameter('strict_parameters').value:
             name, hint = self._unknown_parameters[0]
@@ -152,7 +153,8 @@ class GearKinematicsNode(Node):
         self.mode: str = self.get_parameter('mode').value
         self.input_type: str = self.get_parameter('input_type').value
         self.geometry_path = self.get_parameter('config').value or str(default_config_path())
-        self.geometry = load_geometry(self.geometry_path)
+        config = load_config(self.geometry_path)
+        self.geometry = config.geometry
         try:
             with open(self.geometry_path, 'rb') as stream:
                 self.geometry_bytes = stream.read()  # recorded: sha256 and attachment
@@ -172,16 +174,12 @@ class GearKinematicsNode(Node):
         self._delay_bounds = parameters.input_delay_bounds(self)
 
         publisher = self._publisher
-        self._pub_joint_states = publisher(JointState, topics.JOINT_STATES, msgdefs.JOINT_STATE)
-        self._pub_joints = publisher(MultiDOFJointTrajectory, topics.JOINTS,
-                                     msgdefs.MULTI_DOF_JOINT_TRAJECTORY)
+        self._samples = SampleTopics(publisher, self._sinks, self.frame_id, self.geometry,
+                                     config.loads)
         self._pub_markers = publisher(MarkerArray, topics.MARKERS, msgdefs.MARKER_ARRAY)
         self._pub_diagnostics = publisher(DiagnosticArray, topics.DIAGNOSTICS,
                                           msgdefs.DIAGNOSTIC_ARRAY)
         self._pub_gear_position = publisher(String, topics.GEAR_POSITION, msgdefs.STRING)
-        self._joint_states_topic = self._pub_joint_states.topic_name
-        self._joints_topic = self._pub_joints.topic_name
-        self._make_templates()
         self._markers = MechanismMarkers(self.geometry, self.frame_id)
         if self.mode != 'subscribe':  # generate, command: the simulated actuator's length
             self._pub_input = publisher(Float64, topics.INPUT, msgdefs.FLOAT64)
@@ -254,6 +252,9 @@ class GearKinematicsNode(Node):
             recording=bool(record_path), topics=self.served_topics(), frame_id=self.frame_id,
             geometry=self.geometry,
             live_at=None if port is None else (self.get_parameter('foxglove_host').value, port))
+        loads = self._samples.loads
+        if self._sinks.live is not None and loads is not None:  # the length of its arrows
+            self._sinks.live.reference_force_N = loads.reference_force_N
         console = self._sinks.console
         if console is not None:  # the statuses raised before it opened
             for status in self._diagnostics.statuses.values():
@@ -296,11 +297,6 @@ class GearKinematicsNode(Node):
 
     # Parameters -------------------------------------------------------------------------
 
-    def _make_templates(self) -> None:
-        """The per-sample messages' templates, which hold ``frame_id``."""
-        self._joint_states = JointStateTemplate(JOINT_NAMES, self.frame_id)
-        self._joints = JointTrajectoryTemplate(MOBILE_JOINTS, self.frame_id)
-
     def _float(self, name: str) -> float:
         return float(self.get_parameter(name).value)
 
@@ -308,7 +304,7 @@ class GearKinematicsNode(Node):
         for param in params:
             if param.name == 'frame_id':
                 self.frame_id = param.value
-                self._make_templates()
+                self._samples.set_frame(self.frame_id)
                 self._markers.frame_id = self.frame_id
                 if self._sinks.live is not None:
                     self._sinks.live.frame_id = self.frame_id
@@ -459,21 +455,8 @@ class GearKinematicsNode(Node):
             self._reject(f'actuator length {s_mm * M_PER_MM!r} m rejected: {exc.reason}')
             return False
         state = state_si(solution)
-        joint_states = self._joint_states.encode(stamp, state.joint_position,
-                                                 state.joint_velocity)
-        joints = self._joints.encode(stamp, state.position_xy_m, state.velocity_xy_m_s,
-                                     state.acceleration_xy_m_s2)
-        self._pub_joint_states.publish(joint_states)
-        self._pub_joints.publish(joints)
+        forces = self._samples.publish(stamp, state, solution, log_ns)
         sinks = self._sinks
-        recorder = sinks.recorder
-        if recorder is not None:
-            recorder.write(self._joint_states_topic, joint_states, log_ns)
-            recorder.write(self._joints_topic, joints, log_ns)
-        live = sinks.live
-        if live is not None:
-            live.publish(self._joint_states_topic, joint_states, log_ns)
-            live.publish(self._joints_topic, joints, log_ns)
         last_marker = self._last_marker_ns
         if last_marker is None or now_ns - last_marker >= _MARKER_PERIOD_NS \
                 or now_ns < last_marker:
@@ -492,16 +475,19 @@ class GearKinematicsNode(Node):
             self._publish_gear_position(position)
         published = self._diagnostics.published_level
         dyad_level = health.dyad_level(lim, d2, mu_h)
+        loads = self._samples.loads
         if (published(health.INPUT) != health.input_level(lim, s_mm)
                 or published(health.DYAD) != dyad_level
                 or published(health.TRANSMISSION_B) != health.transmission_b_level(
-                    lim, solution.mu_B_deg)):
+                    lim, solution.mu_B_deg)
+                or (loads is not None and published(health.ACTUATOR_LOAD) != loads.level)):
             if dyad_level == health.WARN and self._dyad_note is not None:
                 self.get_logger().info(self._dyad_note)   # once: why the first WARN
                 self._dyad_note = None
             self._diagnostics.publish()
+        live = sinks.live
         if live is not None:
-            live.update(state, dyad_level, now_ns, stamp)
+            live.update(state, dyad_level, now_ns, stamp, forces)
         if sinks.console is not None:
             sinks.console.sample(s_mm, d2, mu_h, self._gear_position)
         return True
@@ -519,7 +505,7 @@ class GearKinematicsNode(Node):
     # Diagnostics ------------------------------------------------------------------------
 
     def _build_sample_statuses(self) -> None:
-        """Turn the last solved sample into its three statuses (at publish time only)."""
+        """Turn the last solved sample into its statuses (at publish time only)."""
         latest = self._latest
         if latest is None:
             return
@@ -530,6 +516,9 @@ class GearKinematicsNode(Node):
         put(health.input_status(g, s_mm, previous_position=previous_position))
         put(health.dyad_status(g, solution.d2_mm, solution.mu_H_deg))
         put(health.transmission_b_status(g, solution.mu_B_deg))
+        load_status = None if self._samples.loads is None else self._samples.loads.status()
+        if load_status is not None:
+            put(load_status)
 
     def _set_status(self, status: health.Status) -> None:
         console = self._sinks.console

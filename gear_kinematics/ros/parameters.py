@@ -163,7 +163,7 @@ def unknown_parameters(node: Node, overrides: dict[str, Any]) -> list[tuple[str,
 #: Every topic the node may publish or subscribe, for its QoS overrides.
 _NODE_TOPICS = (topics.INPUT, topics.INPUT_JOINT_STATE, topics.JOINT_STATES, topics.JOINTS,
                 topics.MARKERS, topics.DIAGNOSTICS, topics.GEAR_POSITION, topics.GEAR_COMMAND,
-                topics.GEAR_DISAGREE)
+                topics.GEAR_DISAGREE, *topics.REACTIONS)
 _QOS_POLICIES = frozenset({'reliability', 'durability', 'history', 'depth', 'deadline',
                            'lifespan', 'liveliness', 'liveliness_lease_duration'})
 

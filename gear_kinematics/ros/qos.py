@@ -79,6 +79,10 @@ PUBLISHED: Mapping[str, QoSProfile] = {
     topics.GEAR_POSITION: LATCHED,
     topics.GEAR_DISAGREE: LATCHED,
     topics.INPUT: RELIABLE_OUTPUT,
+    # With loads, the reactions go with each sample, as joint_states.
+    topics.REACTION_A: RELIABLE_OUTPUT,
+    topics.REACTION_C: RELIABLE_OUTPUT,
+    topics.REACTION_G: RELIABLE_OUTPUT,
 }
 
 

@@ -1,7 +1,8 @@
 """The per-sample messages' CDR: templates whose numbers are patched in place.
 
 The node publishes sensor_msgs/JointState and trajectory_msgs/MultiDOFJointTrajectory for every
-input sample (and, in generate mode, the std_msgs/Float64 length it generated). For those the
+input sample (in generate mode also the std_msgs/Float64 length it generated, and with loads
+three geometry_msgs/WrenchStamped reactions). For those the
 library's serializer costs more than the solve (``bench/bench_wire.py``), so each is a
 template: rosbags serializes the message once, with its strings (frame_id, names) and zeros
 (:mod:`gear_kinematics.wire.serialize`), the layout walker (:func:`gear_kinematics.wire.cdr.
@@ -25,10 +26,12 @@ from gear_kinematics.wire.cdr import cdr_layout, CDR_LE, CdrLayout
 from gear_kinematics.wire.serialize import header, message_types, node_serializer, publishable
 from gear_kinematics.wire.si import split_stamp
 
-__all__ = ['JointStateTemplate', 'JointTrajectoryTemplate', 'float64_cdr']
+__all__ = ['JointStateTemplate', 'JointTrajectoryTemplate', 'WrenchStampedTemplate',
+           'float64_cdr']
 
 _STAMP = struct.Struct('<iI')
 _FLOAT64_MSG = struct.Struct('<4sd')
+_FORCE_XY = struct.Struct('<dd')
 #: A planar joint's transform after its x, y: z = 0 and the identity rotation (x, y, z, w).
 _TRANSFORM_REST = (0.0, 0.0, 0.0, 0.0, 1.0)
 _TRANSFORM_DOUBLES = 7     # translation x, y, z; rotation x, y, z, w
@@ -66,7 +69,9 @@ def _first_double(doubles: int) -> tuple[str, str]:
 class JointStateTemplate:
     """sensor_msgs/msg/JointState with fixed names and frame, positions and velocities set.
 
-    ``effort`` is empty, as the node publishes it.
+    ``effort`` is empty unless the template is made with ``effort=True``; then it holds one
+    value per joint, set by :meth:`encode` too. Without efforts the bytes are those of a
+    message whose effort is an empty sequence.
 
     Parameters
     ----------
@@ -74,29 +79,39 @@ class JointStateTemplate:
         The joint names, in the order of the values given to :meth:`encode`.
     frame_id : str
         The header's frame.
+    effort : bool, optional
+        Whether the message carries an effort per joint (default False: effort empty).
     """
 
-    def __init__(self, names: Sequence[str], frame_id: str) -> None:
+    def __init__(self, names: Sequence[str], frame_id: str, *, effort: bool = False) -> None:
         self.names = tuple(names)
         self.frame_id = frame_id
+        self.effort = effort
         n = len(self.names)
         zeros = [0.0] * n
         message = message_types()[msgdefs.JOINT_STATE](
             header=header(frame_id, 0), name=list(self.names), position=_float64s(zeros),
-            velocity=_float64s(zeros), effort=_float64s([]))
+            velocity=_float64s(zeros), effort=_float64s(zeros if effort else []))
         self._buffer, layout = _layout(message, msgdefs.JOINT_STATE)
         self._stamp_at = _offset(layout, 'header', 'stamp', 'sec')
         self._position_at = _offset(layout, 'position')
         self._velocity_at = _offset(layout, 'velocity')
+        self._effort_at = _offset(layout, 'effort') if effort else None
         self._pack_values = struct.Struct(f'<{n}d').pack_into
 
-    def encode(self, stamp_ns: int, position: Sequence[float], velocity: Sequence[float]
-               ) -> bytes:
-        """The message stamped ``stamp_ns`` (ns) with ``position`` and ``velocity``."""
+    def encode(self, stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
+               effort: Sequence[float] = ()) -> bytes:
+        """The message stamped ``stamp_ns`` (ns) with ``position`` and ``velocity``.
+
+        ``effort`` (one value per joint) is required by a template made with efforts and
+        ignored by one without.
+        """
         buffer = self._buffer
         _STAMP.pack_into(buffer, self._stamp_at, *split_stamp(stamp_ns))
         self._pack_values(buffer, self._position_at, *position)
         self._pack_values(buffer, self._velocity_at, *velocity)
+        if self._effort_at is not None:
+            self._pack_values(buffer, self._effort_at, *effort)
         return bytes(buffer)
 
 
@@ -165,6 +180,36 @@ class JointTrajectoryTemplate:
         self._pack_transforms(buffer, self._transforms_at, *values)
         self._pack_twists(buffer, self._velocities_at, *velocity_xy)
         self._pack_twists(buffer, self._accelerations_at, *acceleration_xy)
+        return bytes(buffer)
+
+
+class WrenchStampedTemplate:
+    """geometry_msgs/msg/WrenchStamped of a planar force: force x, y set, z and torque zero.
+
+    Parameters
+    ----------
+    frame_id : str
+        The header's frame.
+    """
+
+    def __init__(self, frame_id: str) -> None:
+        self.frame_id = frame_id
+        types = message_types()
+        vector3 = types['geometry_msgs/msg/Vector3']
+        message = types[msgdefs.WRENCH_STAMPED](
+            header=header(frame_id, 0), wrench=types['geometry_msgs/msg/Wrench'](
+                force=vector3(x=0.0, y=0.0, z=0.0), torque=vector3(x=0.0, y=0.0, z=0.0)))
+        self._buffer, layout = _layout(message, msgdefs.WRENCH_STAMPED)
+        self._stamp_at = _offset(layout, 'header', 'stamp', 'sec')
+        self._force_at = _offset(layout, 'wrench', 'force', 'x')
+        if _offset(layout, 'wrench', 'force', 'y') != self._force_at + 8:
+            raise AssertionError('wrench.force: x and y are not contiguous float64')
+
+    def encode(self, stamp_ns: int, force_x: float, force_y: float) -> bytes:
+        """The message stamped ``stamp_ns`` (ns) with the force (``force_x``, ``force_y``), N."""
+        buffer = self._buffer
+        _STAMP.pack_into(buffer, self._stamp_at, *split_stamp(stamp_ns))
+        _FORCE_XY.pack_into(buffer, self._force_at, force_x, force_y)
         return bytes(buffer)
 
 

@@ -34,6 +34,7 @@ JOINT_STATE = 'sensor_msgs/msg/JointState'
 MULTI_DOF_JOINT_TRAJECTORY = 'trajectory_msgs/msg/MultiDOFJointTrajectory'
 MARKER_ARRAY = 'visualization_msgs/msg/MarkerArray'
 DIAGNOSTIC_ARRAY = 'diagnostic_msgs/msg/DiagnosticArray'
+WRENCH_STAMPED = 'geometry_msgs/msg/WrenchStamped'
 
 _DELIMITER = '=' * 80 + '\n'
 _MAX_DEPTH = 50  # ROSBAG2_CPP_LOCAL_MESSAGE_DEFINITION_SOURCE_MAX_RECURSION_DEPTH

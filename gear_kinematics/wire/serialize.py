@@ -173,7 +173,8 @@ class DiagnosticStatusData(NamedTuple):
 def node_serializer() -> ObjectSerializer:
     """The serializer of the node's messages (built once): the per-sample ones' templates too."""
     return ObjectSerializer([msgdefs.STRING, msgdefs.DIAGNOSTIC_ARRAY, msgdefs.MARKER_ARRAY,
-                             msgdefs.JOINT_STATE, msgdefs.MULTI_DOF_JOINT_TRAJECTORY])
+                             msgdefs.JOINT_STATE, msgdefs.MULTI_DOF_JOINT_TRAJECTORY,
+                             msgdefs.WRENCH_STAMPED])
 
 
 def publishable(message: Any, type_name: str) -> bytes:

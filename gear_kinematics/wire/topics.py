@@ -16,6 +16,12 @@ GEAR_POSITION = 'gear/position'
 GEAR_COMMAND = 'gear/command'
 #: The transit monitor's disagree (std_msgs/Bool, latched): the position does not follow.
 GEAR_DISAGREE = 'gear/disagree'
+#: The reaction at each fixed joint (geometry_msgs/WrenchStamped), published with loads only.
+REACTION_A = 'mechanism/reaction_A'
+REACTION_C = 'mechanism/reaction_C'
+REACTION_G = 'mechanism/reaction_G'
+#: The reaction topics in the order of the fixed joints A, C, G.
+REACTIONS = (REACTION_A, REACTION_C, REACTION_G)
 
 
 def same_topic(recorded: str, name: str) -> bool:

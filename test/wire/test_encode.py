@@ -96,3 +96,61 @@ def test_joint_trajectory_golden(frame_id):
         assert [c for t in transforms for c in (t.translation.x, t.translation.y)] == p
         assert all(t.rotation.w == 1.0 and t.translation.z == 0.0 for t in transforms)
         assert [c for t in msg.points[0].accelerations for c in (t.linear.x, t.linear.y)] == a
+
+
+@pytest.mark.parametrize('frame_id', FRAMES)
+def test_joint_state_with_efforts_golden(frame_id):
+    """sensor_msgs/JointState with an effort per joint (the node with loads): exact bytes."""
+    from sensor_msgs.msg import JointState
+    template = encode.JointStateTemplate(NAMES, frame_id, effort=True)
+    for seed, stamp_ns in ((6, 0), (7, 1_765_432_109_876_543_210)):
+        position, velocity = _values(seed, 7), _values(seed + 10, 7)
+        effort = [_values(seed + 20, 1)[0] * 1e4] + [0.0] * 6
+        data = template.encode(stamp_ns, position, velocity, effort)
+        golden = golden_cdr(T['sensor_msgs/msg/JointState'](
+            header=header(stamp_ns, frame_id), name=list(NAMES),
+            position=np.array(position), velocity=np.array(velocity),
+            effort=np.array(effort)), 'sensor_msgs/msg/JointState')
+        assert data == golden
+        msg = deserialize_message(data, JointState)
+        assert list(msg.effort) == effort and list(msg.position) == position
+        assert list(msg.velocity) == velocity and msg.header.frame_id == frame_id
+
+
+@pytest.mark.parametrize('frame_id', FRAMES)
+def test_joint_state_without_efforts_is_unchanged(frame_id):
+    """Made without efforts (the default), the bytes are those of an empty effort, given any.
+
+    The same bytes as a template that knows no effort option at all: rosbags' message with
+    ``effort=[]``, for the effort argument omitted or given.
+    """
+    plain = encode.JointStateTemplate(NAMES, frame_id)
+    explicit = encode.JointStateTemplate(NAMES, frame_id, effort=False)
+    position, velocity = _values(8, 7), _values(9, 7)
+    golden = golden_cdr(T['sensor_msgs/msg/JointState'](
+        header=header(123_456_789, frame_id), name=list(NAMES), position=np.array(position),
+        velocity=np.array(velocity), effort=np.array([], dtype=np.float64)),
+        'sensor_msgs/msg/JointState')
+    assert plain.encode(123_456_789, position, velocity) == golden
+    assert explicit.encode(123_456_789, position, velocity, [1.0] * 7) == golden
+
+
+@pytest.mark.parametrize('frame_id', FRAMES)
+def test_wrench_stamped_golden(frame_id):
+    """geometry_msgs/WrenchStamped: force x, y given, z and the torque zero; exact bytes."""
+    from geometry_msgs.msg import WrenchStamped
+    template = encode.WrenchStampedTemplate(frame_id)
+    vec = T['geometry_msgs/msg/Vector3']
+    for seed, stamp_ns in ((10, 0), (11, 1_765_432_109_876_543_210), (12, 999_999_999)):
+        fx, fy = (v * 1e4 for v in _values(seed, 2))
+        data = template.encode(stamp_ns, fx, fy)
+        golden = golden_cdr(T['geometry_msgs/msg/WrenchStamped'](
+            header=header(stamp_ns, frame_id), wrench=T['geometry_msgs/msg/Wrench'](
+                force=vec(x=fx, y=fy, z=0.0), torque=vec(x=0.0, y=0.0, z=0.0))),
+            'geometry_msgs/msg/WrenchStamped')
+        assert data == golden
+        msg = deserialize_message(data, WrenchStamped)
+        assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == divmod(stamp_ns, 10**9)
+        assert msg.header.frame_id == frame_id
+        assert (msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z) == (fx, fy, 0.0)
+        assert (msg.wrench.torque.x, msg.wrench.torque.y, msg.wrench.torque.z) == (0.0,) * 3
