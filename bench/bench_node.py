@@ -1,21 +1,25 @@
-"""Latency, capacity and CPU of the live node, against a bare rclpy relay in the same run.
+"""Latency, capacity and CPU of the live node, against two rclpy relays in the same run.
 
 A driver publishes actuator/length at a fixed rate from a thread (pre-serialized Float64) and
 takes joint_states raw in a WaitSet loop in the same process, so both ends of every latency
-use one monotonic clock and the driver stays cheap at high rates. The node (subscribe mode,
-recording off and on) and the relay (bench/relay.py: SingleThreadedExecutor, JointState built
-from Python objects) run in their own processes and namespaces, one at a time and interleaved,
-so that they share the machine's noise. Each process's CPU time (all its threads, from
-/proc/<pid>/task/*/schedstat) over the round gives its CPU per input sample; the node's own
-callback-path median (input taken to last publish) comes from its ``Input overrun``
-diagnostic.
+use one monotonic clock and the driver stays cheap at high rates. The targets run in their
+own processes and namespaces, one at a time and interleaved, so that they share the machine's
+noise: the raw relay (bench/raw_relay.py: raw bytes from a wait set, a patched JointState
+template published raw; the least a Python rclpy process can do), the bare relay
+(bench/relay.py: SingleThreadedExecutor, JointState built from Python objects), the node
+(subscribe mode) and the node recording, its bag split every ``--split-s`` seconds. Each
+process's CPU time (all its threads, from /proc/<pid>/task/*/schedstat) over the round gives
+its CPU per input sample; the node's own callback-path median (input taken to last publish)
+comes from its ``Input overrun`` diagnostic.
 
-    .venv/bin/python bench/bench_node.py [--rate HZ] [--seconds S] [--rounds N]
+    .venv/bin/python bench/bench_node.py [--rate HZ] [--seconds S] [--rounds N] [--split-s S]
     .venv/bin/python bench/bench_node.py --capacity [--seconds S] [--max-rate HZ]
     .venv/bin/python bench/bench_node.py --hot CALLS
 
 Default mode (1 kHz): every sample answered, node p50 <= 1.5 x relay p50, node CPU per sample
-<= the relay's, node callback path beside the relay's (which prints it at exit).
+<= the relay's, node recording (and splitting) at most 1.5 x the raw relay's CPU per sample,
+as the median of the rounds' ratios (each round's targets run back to back); node callback
+path beside the relays' (which print theirs at exit).
 ``--capacity`` steps the rate 250, 500, 1000, 2000, 4000 Hz and upward (doubling) until no
 target keeps up, and reports for each target the highest rate with >= 99.9 % answered and
 p99 <= 10 ms, and the p99 at about twice that rate.
@@ -57,6 +61,7 @@ S0_M, SPAN_M = 0.45, 0.15        # inside the Table 2 stroke, 443.593 to 612.193
 OVERRUN = 'Input overrun'
 ANSWERED_MIN = 0.999
 P99_MAX_MS = 10.0
+RAW_CPU_MAX = 1.5           # node +rec CPU per sample / raw relay's
 CAPACITY_RATES = (250, 500, 1000, 2000, 4000)
 HOT_CALLS_MAX = 3000
 
@@ -73,6 +78,7 @@ class Round(NamedTuple):
     max_ms: float
     cpu_us_per_sample: float
     callback_p50_us: float | None
+    files: int = 0          # .mcap files the node's recording ended with
 
 
 def _percentile(values: list[float], q: float) -> float:
@@ -109,20 +115,25 @@ def _first_position(data: bytes) -> float:
     return float(struct.unpack_from('<d', data, pos)[0])
 
 
-def _start(target: str, ns: str, record_dir: str | None) -> subprocess.Popen[str]:
-    if target == 'relay':
-        cmd = [sys.executable, str(REPO / 'bench' / 'relay.py')]
+RELAYS = {'relay': 'relay.py', 'raw relay': 'raw_relay.py'}
+
+
+def _start(target: str, ns: str, record_dir: str | None, split_s: float
+           ) -> subprocess.Popen[str]:
+    relay = target in RELAYS
+    if relay:
+        cmd = [sys.executable, str(REPO / 'bench' / RELAYS[target])]
     else:
         cmd = [sys.executable, '-m', 'gear_kinematics.ros.node']
     # /diagnostics is absolute: remapped into the namespace, so that only this node's counts.
     cmd += ['--ros-args', '-r', f'__ns:={ns}', '-r', f'/diagnostics:={ns}/diagnostics',
             '--log-level', 'warn']
-    if target != 'relay':
+    if not relay:
         cmd += ['-p', 'mode:=subscribe', '-p', 'input_timeout_s:=5.0']
         if record_dir:
-            cmd += ['-p', f'record_path:={record_dir}']
-    # The relay prints its callback path at exit; the node reports its own in /diagnostics.
-    return subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE if target == 'relay'
+            cmd += ['-p', f'record_path:={record_dir}', '-p', f'max_bag_duration_s:={split_s}']
+    # The relays print their callback path at exit; the node reports its own in /diagnostics.
+    return subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE if relay
                             else subprocess.DEVNULL, text=True)
 
 
@@ -156,10 +167,11 @@ class Driver:
                         break
                     handle(taken[0])
 
-    def measure(self, target: str, rate_hz: float, seconds: float, record: bool) -> Round:
+    def measure(self, target: str, rate_hz: float, seconds: float, record: bool,
+                split_s: float = 0.0) -> Round:
         """Run one target process at ``rate_hz`` and measure every sample's latency."""
         node = self.node
-        ns = f'/bench_{target}_{random.randrange(1 << 30)}'
+        ns = f'/bench_{target.replace(" ", "_")}_{random.randrange(1 << 30)}'
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         pub = node.create_publisher(Float64, f'{ns}/actuator/length', qos)
         n = int(rate_hz * seconds)
@@ -189,7 +201,8 @@ class Driver:
                                         100)
         subs, handlers = [sub, diag], [on_state, on_diagnostics]
         record_dir = tempfile.mkdtemp(prefix='bench_rec_') if record else None
-        proc = _start(target, ns, record_dir)
+        proc = _start(target, ns, record_dir, split_s)
+        files = 0
         publishing = threading.Event()
         try:
             deadline = time.monotonic() + 60.0
@@ -234,54 +247,73 @@ class Driver:
             node.destroy_subscription(diag)
             node.destroy_publisher(pub)
             if record_dir:
+                files = len(list(Path(record_dir).glob('*.mcap')))
                 shutil.rmtree(record_dir, ignore_errors=True)
         latencies = [(got_ns[i] - sent_ns[i]) * 1e-6 for i in range(warmup, n + warmup)
                      if i in got_ns]
         return Round(target + (' +rec' if record else ''), rate_hz, n, len(latencies),
                      _percentile(latencies, 0.5), _percentile(latencies, 0.99),
                      max(latencies, default=float('nan')), (cpu1 - cpu0) * 1e-3 / (n + warmup),
-                     statistics.median(paths_us) if paths_us else None)
+                     statistics.median(paths_us) if paths_us else None, files)
 
 
-TARGETS = (('relay', False), ('node', False), ('node', True))
+TARGETS = (('raw relay', False), ('relay', False), ('node', False), ('node', True))
+NAMES = tuple(t + (' +rec' if rec else '') for t, rec in TARGETS)
 
 
 def _print_round(r: Round) -> None:
     path = '' if r.callback_p50_us is None else f' callback path p50 {r.callback_p50_us:6.1f} us'
+    files = f' {r.files} files' if r.files else ''
     print(f'  {r.rate_hz:6.0f} Hz {r.target:10s} answered {r.answered:6d}/{r.sent:6d} '
           f'p50 {r.p50_ms:7.3f} ms p99 {r.p99_ms:8.3f} ms max {r.max_ms:8.3f} ms '
-          f'CPU {r.cpu_us_per_sample:6.1f} us/sample{path}', flush=True)
+          f'CPU {r.cpu_us_per_sample:6.1f} us/sample{path}{files}', flush=True)
 
 
 def _keeps_up(r: Round) -> bool:
     return r.answered >= ANSWERED_MIN * r.sent and r.p99_ms <= P99_MAX_MS
 
 
-def run_default(driver: Driver, rate_hz: float, seconds: float, rounds: int) -> list[Round]:
+def run_default(driver: Driver, rate_hz: float, seconds: float, rounds: int,
+                split_s: float) -> list[Round]:
     """Interleaved rounds at one rate; prints the table and the verdicts."""
     results: list[Round] = []
-    for _ in range(rounds):
-        for target, record in TARGETS:
-            r = driver.measure(target, rate_hz, seconds, record)
+    per_round: list[dict[str, Round]] = []
+    for i in range(rounds):
+        order = TARGETS if i % 2 == 0 else TARGETS[::-1]  # neither end always first
+        this: dict[str, Round] = {}
+        for target, record in order:
+            r = driver.measure(target, rate_hz, seconds, record, split_s)
             results.append(r)
+            this[r.target] = r
             _print_round(r)
+        per_round.append(this)
 
     def med(name: str, field: str) -> float:
         values = [getattr(r, field) for r in results if r.target == name]
         values = [v for v in values if v is not None]
         return statistics.median(values) if values else float('nan')
 
-    print(f'\n{rate_hz:g} Hz for {seconds:g} s x {rounds} rounds (medians of rounds)')
+    def raw_ratios(name: str) -> list[float]:
+        """The target's CPU per sample over the raw relay's of the same round, per round."""
+        return [r[name].cpu_us_per_sample / r['raw relay'].cpu_us_per_sample
+                for r in per_round]
+
+    split = f', recording split every {split_s:g} s' if split_s else ''
+    print(f'\n{rate_hz:g} Hz for {seconds:g} s x {rounds} rounds (medians of rounds{split})')
     print('| target | p50 latency (ms) | p99 latency (ms) | answered | CPU per sample (us) |'
-          ' callback path p50 (us) |')
-    print('|---|---|---|---|---|---|')
-    for name in ('relay', 'node', 'node +rec'):
+          ' CPU / raw relay (median, range of rounds) | callback path p50 (us) |')
+    print('|---|---|---|---|---|---|---|')
+    for name in NAMES:
         answered = sum(r.answered for r in results if r.target == name)
         sent = sum(r.sent for r in results if r.target == name)
         path = med(name, 'callback_p50_us')
+        ratios = raw_ratios(name)
         print(f'| {name} | {med(name, "p50_ms"):.3f} | {med(name, "p99_ms"):.3f} | '
               f'{answered}/{sent} | {med(name, "cpu_us_per_sample"):.1f} | '
+              f'{statistics.median(ratios):.2f} ({min(ratios):.2f}-{max(ratios):.2f}) | '
               f'{"-" if path != path else f"{path:.1f}"} |')
+    files = [r.files for r in results if r.target == 'node +rec']
+    print(f'\nnode +rec recordings: {min(files)}-{max(files)} files each')
     relay_p50 = med('relay', 'p50_ms')
     every = all(r.answered == r.sent for r in results if r.target.startswith('node'))
     print(f'\nevery sample answered by the node: {"PASS" if every else "FAIL"}')
@@ -292,17 +324,23 @@ def run_default(driver: Driver, rate_hz: float, seconds: float, rounds: int) -> 
         cpu = med(name, 'cpu_us_per_sample') / med('relay', 'cpu_us_per_sample')
         print(f'{name} CPU per sample / relay CPU per sample = {cpu:.2f} (target <= 1): '
               f'{"PASS" if cpu <= 1.0 else "FAIL"}')
+    raw = statistics.median(raw_ratios('node +rec'))
+    print(f'node +rec CPU per sample / raw relay CPU per sample = {raw:.2f} (median of '
+          f'rounds; target <= {RAW_CPU_MAX:g}): {"PASS" if raw <= RAW_CPU_MAX else "FAIL"}')
     relay_path = med('relay', 'callback_p50_us')
+    raw_path = med('raw relay', 'callback_p50_us')
     for name in ('node', 'node +rec'):
         path = med(name, 'callback_p50_us')
         print(f'{name} callback path p50 {path:.1f} us, relay {relay_path:.1f} us: '
-              f'{path / relay_path:.2f} of it (node: input taken to last publish; relay: '
-              'callback entry to publish returned)')
+              f'{path / relay_path:.2f} of it, raw relay {raw_path:.1f} us (node: input taken '
+              'to last publish; relay: callback entry to publish returned; raw relay: taken '
+              'to last publish, per sample)')
     print(calibration_line(relay_p50))
     return results
 
 
-def run_capacity(driver: Driver, seconds: float, max_rate_hz: float) -> list[Round]:
+def run_capacity(driver: Driver, seconds: float, max_rate_hz: float, split_s: float
+                 ) -> list[Round]:
     """Step the rate up, interleaving the targets; print each one's capacity."""
     results: list[Round] = []
     rate = CAPACITY_RATES[0]
@@ -315,10 +353,10 @@ def run_capacity(driver: Driver, seconds: float, max_rate_hz: float) -> list[Rou
             name = target + (' +rec' if record else '')
             if name in failed_twice:
                 continue
-            r = driver.measure(target, rate, seconds, record)
+            r = driver.measure(target, rate, seconds, record, split_s)
             results.append(r)
             _print_round(r)
-        for name in {t + (' +rec' if rec else '') for t, rec in TARGETS}:
+        for name in NAMES:
             mine = [r for r in results if r.target == name]
             if len(mine) >= 2 and not _keeps_up(mine[-1]) and not _keeps_up(mine[-2]):
                 failed_twice.add(name)  # two rates in a row past capacity: enough
@@ -330,7 +368,7 @@ def run_capacity(driver: Driver, seconds: float, max_rate_hz: float) -> list[Rou
           ' answered at 2x capacity |')
     print('|---|---|---|---|---|')
     capacity: dict[str, float] = {}
-    for name in ('relay', 'node', 'node +rec'):
+    for name in NAMES:
         mine = [r for r in results if r.target == name]
         ok = [r for r in mine if _keeps_up(r)]
         best = max(ok, key=lambda r: r.rate_hz) if ok else None
@@ -397,6 +435,8 @@ def main() -> int:
     parser.add_argument('--seconds', type=float, default=None,
                         help='per round, s (default 4; 2 with --capacity)')
     parser.add_argument('--rounds', type=int, default=3)
+    parser.add_argument('--split-s', type=float, default=2.0,
+                        help='node +rec: max_bag_duration_s of its recording (0: one file)')
     parser.add_argument('--capacity', action='store_true',
                         help="step the rate up and report each target's capacity")
     parser.add_argument('--max-rate', type=float, default=64000.0,
@@ -416,9 +456,9 @@ def main() -> int:
     driver = Driver()
     try:
         if args.capacity:
-            run_capacity(driver, args.seconds or 2.0, args.max_rate)
+            run_capacity(driver, args.seconds or 2.0, args.max_rate, args.split_s)
         else:
-            run_default(driver, args.rate, args.seconds or 4.0, args.rounds)
+            run_default(driver, args.rate, args.seconds or 4.0, args.rounds, args.split_s)
     finally:
         driver.close()
     return 0

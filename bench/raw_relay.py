@@ -1,0 +1,75 @@
+"""The least a Python rclpy process can do per sample: the CPU floor of bench_node.py.
+
+Raw std_msgs/Float64 CDR taken from a wait set (rclpy's ``take_message`` on the subscription
+handle with raw=True, as gear_kinematics/ros/input_loop.py takes the node's input), its value
+patched into a fixed sensor_msgs/JointState template (gear_kinematics/wire/encode.py) and the
+bytes published raw on joint_states. No executor, no message objects, no computation; the
+node's QoS (best-effort input, reliable keep-last-1000 output). At exit it prints its callback
+path's median (samples taken to the last publish returned, per sample,
+``callback_path_p50_us=...``), which bench_node.py sets beside the others.
+"""
+
+from __future__ import annotations
+
+import signal
+import statistics
+import struct
+import threading
+import time
+
+import rclpy
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from gear_kinematics.ros.qos import input_qos, RELIABLE_OUTPUT
+from gear_kinematics.wire.encode import JointStateTemplate
+from gear_kinematics.wire.si import JOINT_NAMES
+
+_FLOAT64 = struct.Struct('<4xd').unpack_from
+_WAIT_NS = 100_000_000  # how soon a stop request is noticed
+_BATCH = 1000
+
+
+def main() -> None:
+    """Relay until SIGINT or SIGTERM."""
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
+    node = Node('raw_relay')
+    pub = node.create_publisher(JointState, 'joint_states', RELIABLE_OUTPUT)
+    sub = node.create_subscription(Float64, 'actuator/length', lambda _: None, input_qos(),
+                                   raw=True)
+    template = JointStateTemplate(JOINT_NAMES, 'gear_base')
+    zeros = [0.0] * (len(JOINT_NAMES) - 1)
+    velocity = [0.0] * len(JOINT_NAMES)
+    wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, node.context.handle)
+    take, msg_type, handle = sub.handle.take_message, sub.msg_type, sub.handle
+    publish, encode, clock = pub.publish, template.encode, time.perf_counter_ns
+    paths_ns: list[int] = []
+    while not stop.is_set():
+        wait_set.clear_entities()
+        wait_set.add_subscription(handle)
+        wait_set.wait(_WAIT_NS)
+        entry_ns = clock()
+        taken = 0
+        while taken < _BATCH:
+            got = take(msg_type, True)
+            if got is None:
+                break
+            publish(encode(time.time_ns(), [_FLOAT64(got[0])[0], *zeros], velocity))
+            taken += 1
+        if taken:
+            paths_ns.append((clock() - entry_ns) // taken)
+    paths = paths_ns[len(paths_ns) // 10:]   # after a warm-up tenth
+    if paths:
+        print(f'callback_path_p50_us={statistics.median(paths) * 1e-3:.1f}', flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
