@@ -32,10 +32,9 @@ from gear_kinematics.bag.metadata import BagFile, BagTopic
 from gear_kinematics.errors import one_line
 from gear_kinematics.wire import msgdefs
 
-_POLL_S = 0.01  # the writer thread's wake-up period when idle
-_YIELD_EVERY = 8  # messages the writer thread handles before it lets the publishing thread run
+_YIELD_EVERY = 64  # messages the writer thread handles before it lets the publishing thread run
 _NEVER = 2**64  # no log time is after it: the file is not split by time
-_SPLIT_NOW = -1  # every log time is after it: the next message opens the next file
+_SLOW = -1  # every log time is after it: the next message begins a file (the open or the next)
 
 
 class Attachment(NamedTuple):
@@ -211,7 +210,7 @@ class WriterThread:
         self._timed = False  # any message in the open file yet
         self._start_ns = 0
         self._end_ns = 0
-        self._split_after_ns = _NEVER  # a message logged after this opens the next file
+        self._split_after_ns = _SLOW  # a message logged after this begins a file
         self._stop = False
         self._wake = threading.Event()
         self._stop_lock = threading.RLock()  # re-entered if a signal handler calls stop()
@@ -252,62 +251,97 @@ class WriterThread:
         finally:
             self._finish()
 
+    def wake(self) -> None:
+        """Drain now rather than at the next flush (the publishing thread: the queue fills)."""
+        self._wake.set()
+
     def _loop(self) -> None:
+        # One drain per flush interval (or sooner, woken by a filling queue or by stop), not
+        # one every few ms: a batch of a few hundred messages runs with the writer's code
+        # and data hot in the caches, at a quarter to a third less CPU per message than
+        # batches of a few dozen (bench/bench_node.py, the writer thread at 1 kHz).
+        interval = self._flush_interval_s
+        wake = self._wake
         last_flush = time.monotonic()
         unflushed = 0
         while True:
+            wake.clear()  # before reading _stop: a stop() after this sets it again
             stopping = self._stop
             unflushed += self._drain()
-            if unflushed and time.monotonic() - last_flush >= self._flush_interval_s:
+            if unflushed and time.monotonic() - last_flush >= interval:
                 self._flush()
                 last_flush, unflushed = time.monotonic(), 0
             if stopping and not self.queue:
                 return
-            self._wake.wait(_POLL_S)
+            wake.wait(max(0.0, last_flush + interval - time.monotonic()) if unflushed
+                      else interval)
 
     def _drain(self) -> int:
-        queue, written = self.queue, self.written
+        """Write every message queued; how many were written."""
+        queue = self.queue
         if self.failed or self._file is None:
-            while queue:  # one by one: the publishing thread may be appending
-                queue.popleft()
-                self.dropped += 1
+            self._drop_queued()
             return 0
+        popleft, written = queue.popleft, self.written
         add = self._file.mcap.add_message
         split_after = self._split_after_ns
-        count = 0
-        while queue:
-            index, log_ns, publish_ns, sequence, data = queue.popleft()
-            if self.failed:
-                self.dropped += 1
-                continue
-            if log_ns > split_after:  # the one per-message cost of splitting
-                self._split()
-                if self.failed or self._file is None:  # e.g. the next file cannot be opened
+        start, end = self._start_ns, self._end_ns
+        count = nbytes = 0
+        try:
+            while queue:
+                index, log_ns, publish_ns, sequence, data = popleft()
+                if log_ns > split_after:  # the one per-message cost of splitting
+                    self._start_ns, self._end_ns = start, end
+                    if not self._begin_file(log_ns):  # e.g. the next file cannot be opened
+                        self.dropped += 1
+                        break
+                    add = self._file.mcap.add_message
+                    split_after, start, end = self._split_after_ns, log_ns, log_ns
+                elif log_ns > end:
+                    end = log_ns
+                elif log_ns < start:
+                    start = log_ns
+                try:
+                    add(index + 1, log_ns, data, publish_ns, sequence)
+                except Exception as exc:  # e.g. ENOSPC as a full chunk is written
+                    self._fail('writing', exc)
                     self.dropped += 1
-                    continue
-                add, split_after = self._file.mcap.add_message, self._split_after_ns
-            try:
-                add(index + 1, log_ns, data, publish_ns, sequence)
-            except Exception as exc:  # e.g. ENOSPC as a full chunk is written
-                self._fail('writing', exc)
-                self.dropped += 1
-                continue
-            written[index] += 1
-            self.bytes_written += len(data)
-            if self._timed:
-                self._start_ns = min(self._start_ns, log_ns)
-                self._end_ns = max(self._end_ns, log_ns)
-            else:
-                self._start_ns = self._end_ns = log_ns
-                self._timed = True
-                if self._max_duration_ns:
-                    split_after = self._split_after_ns = log_ns + self._max_duration_ns
-            count += 1
-            if count % _YIELD_EVERY == 0:
-                time.sleep(0)  # hand the GIL to the publishing thread
-        if count:
+                    break
+                written[index] += 1
+                nbytes += len(data)
+                count += 1
+                if not count % _YIELD_EVERY:
+                    time.sleep(0)  # hand the GIL to the publishing thread
+        finally:
+            self._start_ns, self._end_ns = start, end
+            self.bytes_written += nbytes
+        if self.failed:
+            self._drop_queued()
+        elif count:
             self._measure()
         return count
+
+    def _drop_queued(self) -> None:
+        queue = self.queue
+        while queue:  # one by one: the publishing thread may be appending
+            queue.popleft()
+            self.dropped += 1
+
+    def _begin_file(self, log_ns: int) -> bool:
+        """Begin a file with a message logged after ``_split_after_ns``; False if none opens.
+
+        The message is the open file's first, or the open file is finished and it is the
+        next one's first.
+        """
+        if self._timed:
+            self._split()
+            if self.failed or self._file is None:
+                return False
+        self._timed = True
+        self._start_ns = self._end_ns = log_ns
+        self._split_after_ns = (log_ns + self._max_duration_ns if self._max_duration_ns
+                                else _NEVER)
+        return True
 
     def _measure(self) -> None:
         """Take the open file's size; once it has reached the limit, split at the next message.
@@ -319,7 +353,7 @@ class WriterThread:
         size = self._file.stream.tell()
         self.file_bytes = self._finished_bytes + size
         if self._max_size_bytes and self._timed and size >= self._max_size_bytes:
-            self._split_after_ns = _SPLIT_NOW
+            self._split_after_ns = _SLOW
 
     def _flush(self) -> None:
         if self.failed or self._file is None:
@@ -393,7 +427,7 @@ class WriterThread:
         self.file_path = self._file.path
         self._file_base = list(self.written)
         self._timed = False
-        self._split_after_ns = _NEVER
+        self._split_after_ns = _SLOW
         self._measure()
         try:
             meta.write_metadata(self._directory, self.metadata())

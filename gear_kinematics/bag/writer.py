@@ -1,8 +1,9 @@
 """Record what the node publishes, and its input, as a rosbag2 MCAP bag (ROS 2 Jazzy).
 
 The caller's thread pays for an append to a bounded queue (and, for a message object, its
-serialization). A background thread chunks, compresses and writes; every ``flush_interval_s``
-it closes the chunk and fsyncs, so a kill or a power loss loses at most about that much
+serialization). A background thread chunks, compresses and writes: it wakes every
+``flush_interval_s`` (sooner when the queue fills), writes what is queued in one batch, closes
+the chunk and fsyncs, so a kill or a power loss loses at most about that much
 (``gear-kinematics recover`` then rebuilds the index). Nothing here raises into the publishing
 path: a message that cannot be recorded is dropped and counted, and the first failure stays
 in :attr:`Recorder.error` as one line for the node's diagnostics. The bag layout itself is
@@ -141,11 +142,15 @@ class Recorder:
     chunk_size_bytes : int
         A chunk is closed when it holds this many uncompressed bytes.
     flush_interval_s : float
-        A chunk is also closed, and the file fsynced, this often, so a kill or a power loss
-        loses at most about this much recording (plus what is queued). Closing a chunk holds
-        the GIL for about 1 us per message in it (its message index is built in Python), so
-        a short interval also keeps the stalls it causes the publishing thread short: for
-        0.1 s of the node's 3 kHz mix, under 1 ms. Longer intervals compress a little better.
+        The writer thread writes what is queued, closes the chunk and fsyncs the file this
+        often (sooner when a quarter of the queue is waiting), so a kill or a power loss loses
+        at most about this much recording (plus what is queued). One batch per interval keeps
+        the writer's code hot in the caches: at the node's 1 kHz mix it costs a quarter to a
+        third less CPU than a batch every 10 ms. The batch hands the GIL to the publishing thread
+        every 64 messages and compression, writes and fsync release it, so the stalls it
+        causes the publishing thread stay short; closing a chunk holds it for about 1 us per
+        message in it (its message index is built in Python): for 0.1 s of the node's 3 kHz
+        mix, under 1 ms. Longer intervals compress a little better and cost a little less.
     queue_size : int
         Messages that may wait for the writer thread; more are dropped, not waited for.
     custom_data : Mapping[str, str], optional
@@ -213,6 +218,7 @@ class Recorder:
                 raise RecorderError(f'attachments must be Attachment records, got '
                                     f'{attachment!r}')
         self._queue_size = queue_size
+        self._wake_at = queue_size // 4
         self._topics, bag_topics = self._prepare(topics)
         layout = StorageLayout(self._directory, bag_topics, compression_kind, chunk_size_bytes,
                                custom_data, attachments)
@@ -293,7 +299,8 @@ class Recorder:
         if not self._accepting or worker is None or worker.failed:
             self._drop()
             return False
-        if len(worker.queue) >= self._queue_size:
+        queued = len(worker.queue)
+        if queued >= self._queue_size:
             self._drop()
             return False
         if publish_time_ns is None:
@@ -310,6 +317,8 @@ class Recorder:
             self._drop(f'cannot record a message on {topic}: {one_line(exc)}')
             return False
         worker.queue.append((entry.index, log_time_ns, publish_time_ns, sequence, data))
+        if queued == self._wake_at:  # filling faster than one drain per flush interval
+            worker.wake()
         return True
 
     def _drop(self, reason: str | None = None) -> None:
