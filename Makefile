@@ -52,6 +52,7 @@ bench: setup
 	$(PY) bench/bench_node.py --hot 2000
 	$(PY) bench/bench_recorder.py
 	$(PY) bench/bench_analyze.py
+	$(PY) bench/bench_soak.py
 	$(PY) bench/bench_tolerance.py
 	$(PY) bench/bench_foxglove.py
 
