@@ -20,6 +20,14 @@
    extrapolated to the whole (the ratio of the two per-message costs is printed), and
    ``analyze`` once on the file cut at 90 % (a crashed recording: the streaming path).
 
+With ``--soak 1,3`` it measures instead what the length of a recording costs: for each
+number of hours it writes a split bag as ``ros2 bag record --max-bag-duration 3600`` would
+(one ``<name>_<n>.mcap`` per hour, each written by rosbags' own rosbag2 Writer, MCAP storage
+with zstd chunks, and one ``metadata.yaml`` listing them all), then times ``analyze --json``
+on it in a fresh process and reads that process's peak RSS. Reading is one pass in bounded
+memory, so the peak RSS of the longest should be at most 1.25 x the first's + 64 MiB, and the
+time per hour the same for each.
+
 The exit status is 0 whatever the verdict.
 """
 
@@ -32,6 +40,7 @@ import os
 from pathlib import Path
 import platform
 import resource
+import shutil
 import statistics
 import subprocess
 import sys
@@ -43,7 +52,11 @@ from calibration import calibration_line
 from mcap.writer import CompressionType, Writer
 import numpy as np
 import numpy.typing as npt
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import Writer as Rosbag2Writer
+from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.typesys import get_typestore, Stores
+import yaml
 
 import gear_kinematics as gk
 from gear_kinematics.offline.analyze import analyze_recording
@@ -295,6 +308,130 @@ def generate(path: Path, minutes: float) -> dict[str, Any]:
             'bytes': path.stat().st_size, 'dyad_warn_s_approx': dyad_warn_ticks / RATE_HZ}
 
 
+def _hour_messages(p: Payloads, g: gk.Geometry, first_tick: int, n_ticks: int
+                   ) -> Any:
+    """(topic, log time, payload) of ``n_ticks`` ticks from ``first_tick``, in log-time order."""
+    last_level = None
+    for first in range(first_tick, first_tick + n_ticks, BLOCK):
+        ticks = np.arange(first, min(first + BLOCK, first_tick + n_ticks), dtype=np.int64)
+        ns, payloads, levels = block_payloads(p, g, ticks)
+        rows = {t: payloads[t] for t in ('actuator/length', 'joint_states', 'mechanism/joints',
+                                         'mechanism/markers')}
+        for k, (tick, t_ns, level) in enumerate(zip(ticks.tolist(), ns.tolist(),
+                                                    levels.tolist(), strict=True)):
+            if tick == 0:
+                yield 'gear/position', t_ns, bytes(STORE.serialize_cdr(T[STRING](data='DOWN'),
+                                                                       STRING))
+            for topic in ('actuator/length', 'joint_states', 'mechanism/joints'):
+                yield topic, t_ns, rows[topic][k].tobytes()
+            if tick % MARKER_EVERY == 0:
+                yield 'mechanism/markers', t_ns, rows['mechanism/markers'][k].tobytes()
+            if tick % DIAGNOSTIC_EVERY == 0 or level != last_level:
+                yield '/diagnostics', t_ns, diagnostics_payload(t_ns, level)
+                last_level = level
+
+
+def generate_split(directory: Path, hours: int) -> dict[str, Any]:
+    """A bag of ``hours`` one-hour files, each written by rosbags' rosbag2 Writer."""
+    g = gk.load_geometry()
+    p = Payloads()
+    per_file = 3600 * RATE_HZ
+    started = time.perf_counter()
+    directory.mkdir(parents=True)
+    infos, names = [], []
+    for i in range(hours):
+        staging = directory.parent / f'.{directory.name}_{i}'
+        writer = Rosbag2Writer(staging, version=9, storage_plugin=StoragePlugin.MCAP)
+        writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        with writer:
+            connections = {topic: writer.add_connection(topic, type_name, typestore=STORE)
+                           for topic, type_name in TOPICS}
+            write = writer.write
+            for topic, t_ns, data in _hour_messages(p, g, i * per_file, per_file):
+                write(connections[topic], t_ns, data)
+        names.append(f'{directory.name}_{i}.mcap')
+        (staging / f'{staging.name}.mcap').rename(directory / names[-1])
+        infos.append(yaml.safe_load((staging / 'metadata.yaml').read_text())[
+            'rosbag2_bagfile_information'])
+        shutil.rmtree(staging)
+    info = dict(infos[0])
+    start = infos[0]['starting_time']['nanoseconds_since_epoch']
+    end = infos[-1]['starting_time']['nanoseconds_since_epoch'] + infos[-1]['duration'][
+        'nanoseconds']
+    counts: dict[str, dict[str, Any]] = {}
+    for part in infos:
+        for entry in part['topics_with_message_count']:
+            name = entry['topic_metadata']['name']
+            counts.setdefault(name, {**entry, 'message_count': 0})['message_count'] += entry[
+                'message_count']
+    info.update(duration={'nanoseconds': end - start},
+                message_count=sum(part['message_count'] for part in infos),
+                topics_with_message_count=list(counts.values()), relative_file_paths=names,
+                files=[{'path': n, 'starting_time': part['starting_time'],
+                        'duration': part['duration'], 'message_count': part['message_count']}
+                       for n, part in zip(names, infos, strict=True)])
+    (directory / 'metadata.yaml').write_text(yaml.safe_dump(
+        {'rosbag2_bagfile_information': info}, sort_keys=False))
+    return {'messages': info['message_count'], 'seconds': time.perf_counter() - started,
+            'bytes': sum((directory / n).stat().st_size for n in names)}
+
+
+# The analysis in a fresh process that reports its own image's peak RSS (VmHWM): a child's
+# ru_maxrss would include the RSS of the fork of this (large) process before its exec.
+_MEASURED = ('import sys\n'
+             'from gear_kinematics.cli.main import main\n'
+             'code = main(sys.argv[1:])\n'
+             'with open("/proc/self/status") as status:\n'
+             '    peak = [line for line in status if line.startswith("VmHWM")]\n'
+             'sys.stderr.write("\\n" + peak[0])\n'
+             'sys.exit(code)\n')
+
+
+def analyze_once(path: Path) -> tuple[float, int, dict[str, Any]]:
+    """Wall time and peak RSS (KiB) of one ``analyze --json`` in a fresh process; its JSON."""
+    command = [sys.executable, '-c', _MEASURED, 'analyze', str(path), '--json']
+    started = time.perf_counter()
+    done = subprocess.run(command, capture_output=True, text=True, check=False)
+    wall = time.perf_counter() - started
+    if done.returncode != 0:
+        raise SystemExit(f'analyze failed ({done.returncode}): {done.stderr.strip()}')
+    peak_kb = int(done.stderr.rsplit('VmHWM:', 1)[1].split()[0])
+    return wall, peak_kb, json.loads(done.stdout)
+
+
+def soak(lengths: list[int], keep: str | None) -> None:
+    """Split bags of each length: analyze's time and peak RSS against the length."""
+    with tempfile.TemporaryDirectory(prefix='bench_soak_') as tmp:
+        root = Path(keep) if keep else Path(tmp)
+        rows = []
+        for hours in lengths:
+            directory = root / f'soak_{hours}h'
+            if (directory / 'metadata.yaml').is_file():
+                print(f'reusing {directory}')
+            else:
+                info = generate_split(directory, hours)
+                print(f'generated {hours} h at {RATE_HZ} Hz in {hours} files: '
+                      f'{info["messages"]} messages, {info["bytes"] / 1e6:.0f} MB, in '
+                      f'{info["seconds"]:.0f} s (rosbags rosbag2 Writer)', flush=True)
+            wall, peak_kb, result = analyze_once(directory)
+            rows.append((hours, wall, peak_kb, result))
+            print(f'  {hours} h: analyze {wall:.1f} s, {result["message_count"] / wall:,.0f} '
+                  f'messages/s, peak RSS {peak_kb / 1024:.0f} MiB, load average '
+                  f'{os.getloadavg()[0]:.2f}', flush=True)
+        print(f'{"hours":>5} {"files":>5} {"messages":>10} {"analyze s":>9} {"s/hour":>7} '
+              f'{"msg/s":>9} {"peak RSS MiB":>12}')
+        for hours, wall, peak_kb, result in rows:
+            print(f'{hours:>5} {hours:>5} '
+                  f'{result["message_count"]:>10} {wall:>9.1f} {wall / hours:>7.1f} '
+                  f'{result["message_count"] / wall:>9,.0f} {peak_kb / 1024:>12.0f}')
+        first, last = rows[0], rows[-1]
+        bound = 1.25 * first[2] / 1024 + 64
+        print(f'peak RSS of {last[0]} h {last[2] / 1024:.0f} MiB <= 1.25 x {first[0]} h '
+              f'({first[2] / 1024:.0f} MiB) + 64 = {bound:.0f} MiB: '
+              f'{"PASS" if last[2] / 1024 <= bound else "FAIL"}')
+        print(f'time per hour: {", ".join(f"{w / h:.1f} s ({h} h)" for h, w, _, _ in rows)}')
+
+
 # --- timing ------------------------------------------------------------------------------
 
 def time_cli(path: Path, repeat: int) -> tuple[list[float], dict[str, Any], int]:
@@ -343,9 +480,14 @@ def main() -> int:
     parser.add_argument('--minutes', type=float, default=60.0)
     parser.add_argument('--repeat', type=int, default=3)
     parser.add_argument('--keep', metavar='DIR', help='write the recording here once, reuse it')
+    parser.add_argument('--soak', metavar='H,H', help='split bags of these many hours instead: '
+                        'analyze time and peak RSS against the length (e.g. 1,3)')
     args = parser.parse_args()
 
     print(calibration_line(), flush=True)
+    if args.soak:
+        soak([int(h) for h in args.soak.split(',')], args.keep)
+        return 0
     print(f'python {platform.python_version()}, numpy {np.__version__}, {os.cpu_count()} '
           f'CPUs, load average {os.getloadavg()[0]:.2f} (1 min) at start')
     with tempfile.TemporaryDirectory(prefix='bench_analyze_') as tmp:

@@ -164,7 +164,7 @@ def read_provenance(path: str | os.PathLike[str]) -> Provenance:
     BagError
         If the path is no readable MCAP recording.
     """
-    files = bag_files(path)
+    files = bag_files(path, partial=True)  # any file describes the bag
     custom: dict[str, str] = {}
     directory = files[0].parent
     yaml_file = directory / meta.METADATA_FILE

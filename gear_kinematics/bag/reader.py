@@ -55,7 +55,8 @@ _S = TypeVar('_S', bound='RecordSink')
 
 # --- the resolver -------------------------------------------------------------------------
 
-def bag_files(path: str | os.PathLike[str], *, directory: bool = False) -> list[Path]:
+def bag_files(path: str | os.PathLike[str], *, directory: bool = False,
+              partial: bool = False) -> list[Path]:
     """The ``.mcap`` files of a recording, in order.
 
     Parameters
@@ -64,13 +65,18 @@ def bag_files(path: str | os.PathLike[str], *, directory: bool = False) -> list[
         A rosbag2 directory (its ``metadata.yaml`` names the files; without a readable one,
         every ``*.mcap`` in it, sorted), the ``metadata.yaml`` of one, or an ``.mcap`` file.
     directory : bool
-        Accept a bag directory only (``recover`` rewrites the directory's metadata).
+        Accept a bag directory only (``recover`` rewrites the directory's metadata, so a
+        file it lists that is not there is left out).
+    partial : bool
+        Leave out the files ``metadata.yaml`` lists that are not there
+        (:func:`missing_files` names them) instead of refusing the bag.
 
     Raises
     ------
     BagError
         One line naming why ``path`` is no MCAP recording: missing, not a bag, another
-        storage (sqlite3), or a file without the MCAP magic.
+        storage (sqlite3), a file ``metadata.yaml`` lists that is not there, or a file
+        without the MCAP magic.
     """
     source = Path(path)
     if source.is_file() and source.name == METADATA_FILE:
@@ -82,19 +88,33 @@ def bag_files(path: str | os.PathLike[str], *, directory: bool = False) -> list[
     elif not source.is_dir():
         raise BagError(f'{source}: not a bag: not a directory')
     else:
-        files = _directory_files(source)
+        files = _directory_files(source, partial or directory)
     for file in files:
         _check_magic(file)
     return files
 
 
-def _directory_files(source: Path) -> list[Path]:
+def missing_files(path: str | os.PathLike[str]) -> list[str]:
+    """The names ``metadata.yaml`` lists that are not files in the bag, in its order."""
+    source = Path(path)
+    if source.is_file() and source.name == METADATA_FILE:
+        source = source.parent
+    info = read_bag_info(source) if source.is_dir() else None
+    names = info.relative_file_paths if info is not None else ()
+    return [name for name in names if not (source / name).is_file()]
+
+
+def _directory_files(source: Path, partial: bool) -> list[Path]:
     info = read_bag_info(source)
     if info is not None and info.storage_identifier not in ('', STORAGE_IDENTIFIER):
         raise BagError(f'{source}: a {info.storage_identifier} bag; only MCAP bags can be '
                        'read (record with --storage mcap)')
     names = info.relative_file_paths if info is not None else ()
     files = [source / name for name in names if (source / name).is_file()]
+    if len(files) < len(names) and not partial:
+        gone = next(name for name in names if not (source / name).is_file())
+        raise BagError(f'{source}: {METADATA_FILE} lists {gone}, which is missing (--partial '
+                       'reads the files present)')
     if not files:
         files = sorted(p for p in source.glob('*.mcap') if p.is_file())
     if not files:

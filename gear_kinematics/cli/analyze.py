@@ -10,12 +10,14 @@ from pathlib import Path
 from typing import Any
 
 from gear_kinematics.bag.reader import FileRead, READ_STREAMING
+from gear_kinematics.cli.progress import progress
 from gear_kinematics.model.topology import JOINT_NAMES
 from gear_kinematics.offline.analyze import Analysis, analyze, read_mode
 from gear_kinematics.offline.geometry_source import choose_geometry
 from gear_kinematics.offline.recording import (
     DEG_PER_RAD,
     MM_PER_M,
+    recording_bytes,
     TOPIC_JOINT_STATES,
     TOPIC_JOINTS,
     TOPIC_LENGTH,
@@ -49,6 +51,13 @@ def _read_note(files: Sequence[FileRead]) -> list[str]:
     return lines
 
 
+def missing_note(missing: Sequence[str]) -> str:
+    """The note on the files a ``--partial`` reading left out."""
+    verb = 'is' if len(missing) == 1 else 'are'
+    return (f'metadata.yaml lists {", ".join(missing)}, which {verb} missing: the other '
+            'files were read (--partial)')
+
+
 def format_analysis(analysis: Analysis) -> str:
     """The readable report of ``analyze``."""
     a = analysis
@@ -56,6 +65,8 @@ def format_analysis(analysis: Analysis) -> str:
     width = max(len(t) for t in a.messages_per_topic)
     lines = [f'Recording {a.source} ({read_mode(a.files)} read of {len(a.files)} file'
              f'{"s" if len(a.files) != 1 else ""})']
+    if a.missing_files:
+        lines.append(f'  note: {missing_note(a.missing_files)}')
     lines += _read_note(a.files)
     if a.geometry_source:
         lines.append(f'  geometry: {a.geometry_source}')
@@ -124,8 +135,11 @@ def format_analysis(analysis: Analysis) -> str:
 def run(args: argparse.Namespace) -> int:
     """Run ``gear-kinematics analyze``."""
     choice = choose_geometry(args.bag, args.config)
-    analysis = analyze(args.bag, choice.geometry, namespace=args.namespace,
-                       geometry_source=choice.source)
+    total = recording_bytes(args.bag, partial=args.partial)
+    with progress(total, 'analyze', 'B', quiet=args.json) as bar:
+        analysis = analyze(args.bag, choice.geometry, namespace=args.namespace,
+                           geometry_source=choice.source, partial=args.partial,
+                           on_progress=bar.update)
     if args.json:
         print(json.dumps(analysis.json_dict()))
     else:
@@ -146,5 +160,7 @@ def register(sub: Any, config_help: str) -> None:
                         'to the recording, else the packaged Table 2 landing_gear.yaml)')
     parser.add_argument('--namespace', metavar='NS', help='the gear to analyse (e.g. '
                         '/left_gear) when the recording holds several')
+    parser.add_argument('--partial', action='store_true', help='when metadata.yaml lists files '
+                        'that are missing, read the others (the report names the missing)')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     parser.set_defaults(func=run)

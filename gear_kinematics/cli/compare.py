@@ -7,7 +7,10 @@ import json
 import sys
 from typing import Any
 
+from gear_kinematics.cli.analyze import missing_note
+from gear_kinematics.cli.progress import progress
 from gear_kinematics.errors import ReferenceDataError
+from gear_kinematics.model.geometry import Geometry
 from gear_kinematics.model.topology import MOBILE_JOINTS
 from gear_kinematics.offline.compare import (
     compare_reference,
@@ -19,7 +22,13 @@ from gear_kinematics.offline.compare import (
     QuantityComparison,
 )
 from gear_kinematics.offline.geometry_source import choose_geometry
-from gear_kinematics.offline.reference import is_recording, read_reference
+from gear_kinematics.offline.recording import recording_bytes
+from gear_kinematics.offline.reference import (
+    is_recording,
+    read_reference_bag,
+    read_reference_csv,
+    ReferenceTable,
+)
 
 
 def _fmt(value: float | None, digits: int) -> str:
@@ -112,6 +121,20 @@ def parse_velocity_offset(text: str) -> int | str:
                                  f'samples, got {text!r}') from None
 
 
+def read_shown(path: str, geometry: Geometry, *, namespace: str | None, partial: bool,
+               quiet: bool, desc: str, recording: bool = False) -> ReferenceTable:
+    """Read a reference (a recording with ``recording``, else whatever ``path`` is).
+
+    A recording is read with a progress bar on a terminal (none when ``quiet``).
+    """
+    if not (recording or is_recording(path)):
+        return read_reference_csv(path)
+    total = recording_bytes(path, partial=partial)
+    with progress(total, desc, 'B', quiet=quiet) as bar:
+        return read_reference_bag(path, geometry, namespace=namespace, partial=partial,
+                                  on_progress=bar.update)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``gear-kinematics compare``."""
     joints = parse_joints(args.joints) if args.joints is not None else None
@@ -119,11 +142,16 @@ def run(args: argparse.Namespace) -> int:
     choice = choose_geometry(args.reference if is_recording(args.reference) else None,
                              args.config)
     geometry = choice.geometry
-    table = read_reference(args.reference, geometry, namespace=args.namespace)
+    table = read_shown(args.reference, geometry, namespace=args.namespace,
+                       partial=args.partial, quiet=args.json, desc='compare')
     comparison = compare_reference(geometry, table, joints=joints,
                                    abs_velocity=args.abs_velocity, velocity_offset=offset)
+    missing = (f'note: {table.source}: {missing_note(table.missing_files)}'
+               if table.missing_files else None)
     if args.json:
         print(json.dumps(comparison.json_dict()))
+        if missing:
+            print(missing, file=sys.stderr)
         for item in comparison.quantities:
             if item.excluded:
                 name = f'{item.joint} {LABELS[item.quantity]}'
@@ -131,6 +159,8 @@ def run(args: argparse.Namespace) -> int:
                       file=sys.stderr)
     else:
         print(f'Geometry: {choice.source}')
+        if missing:
+            print(missing)
         print(format_comparison(comparison))
     return 0
 
@@ -149,6 +179,9 @@ def register(sub: Any, config_help: str) -> None:
                         'landing_gear.yaml)')
     parser.add_argument('--namespace', metavar='NS', help='the gear to compare (e.g. '
                         '/left_gear) when the reference recording holds several')
+    parser.add_argument('--partial', action='store_true', help="when a reference bag's "
+                        'metadata.yaml lists files that are missing, read the others (a note '
+                        'names the missing)')
     parser.add_argument('--joints', metavar='B,H,F',
                         help='joints to compare (default: B, H and F, those the reference has)')
     parser.add_argument('--abs-velocity', action='store_true',

@@ -6,30 +6,42 @@ import argparse
 import sys
 from typing import Any
 
+from gear_kinematics.cli.analyze import missing_note
+from gear_kinematics.cli.compare import read_shown
 from gear_kinematics.model.geometry import Geometry
 from gear_kinematics.offline.compare import compare_reference, Comparison
 from gear_kinematics.offline.figures import RECORDING, REFERENCE, write_figures
 from gear_kinematics.offline.geometry_source import choose_geometry
-from gear_kinematics.offline.reference import is_recording, read_reference, read_reference_bag
+from gear_kinematics.offline.reference import is_recording
 
 
 def load_comparisons(geometry: Geometry, reference: str | None, bag: str | None,
-                     namespace: str | None = None) -> tuple[list[Comparison], list[str]]:
+                     namespace: str | None = None, *, partial: bool = False
+                     ) -> tuple[list[Comparison], list[str]]:
     """The comparisons of Figures 13-15, and of each whether it is a reference or a recording.
 
-    ``reference`` is a CSV or a recording, ``bag`` a recording; the default joints of compare
-    are B, H and F, those of Figures 13-15.
+    ``reference`` is a CSV or a recording, ``bag`` a recording (each read with a progress bar
+    on a terminal); the default joints of compare are B, H and F, those of Figures 13-15.
     """
     comparisons, kinds = [], []
     if reference is not None:
-        table = read_reference(reference, geometry, namespace=namespace)
+        table = read_shown(reference, geometry, namespace=namespace, partial=partial,
+                           quiet=False, desc='plot')
+        _note_missing(table.source, table.missing_files)
         comparisons.append(compare_reference(geometry, table))
         kinds.append(RECORDING if is_recording(reference) else REFERENCE)
     if bag is not None:
-        table = read_reference_bag(bag, geometry, namespace=namespace)
+        table = read_shown(bag, geometry, namespace=namespace, partial=partial, quiet=False,
+                           desc='plot', recording=True)
+        _note_missing(table.source, table.missing_files)
         comparisons.append(compare_reference(geometry, table))
         kinds.append(RECORDING)
     return comparisons, kinds
+
+
+def _note_missing(source: str, missing: tuple[str, ...]) -> None:
+    if missing:  # stdout stays one figure per line
+        print(f'note: {source}: {missing_note(missing)}', file=sys.stderr)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -39,7 +51,8 @@ def run(args: argparse.Namespace) -> int:
         recording = args.reference
     choice = choose_geometry(recording, args.config)
     geometry = choice.geometry
-    comparisons, kinds = load_comparisons(geometry, args.reference, args.bag, args.namespace)
+    comparisons, kinds = load_comparisons(geometry, args.reference, args.bag, args.namespace,
+                                          partial=args.partial)
     for path in write_figures(geometry, args.out, comparisons, kinds).paths:
         print(path)
     if recording is not None:  # stdout stays one figure per line
@@ -63,4 +76,7 @@ def register(sub: Any, config_help: str) -> None:
     parser.add_argument('--reference', metavar='F.csv',
                         help='reference CSV (or recording) to compare with the model')
     parser.add_argument('--bag', metavar='BAG', help='recording (rosbag2 directory or .mcap)')
+    parser.add_argument('--partial', action='store_true', help="when a recording's "
+                        'metadata.yaml lists files that are missing, read the others (a note '
+                        'names the missing)')
     parser.set_defaults(func=run)

@@ -1,42 +1,50 @@
 """`gear-kinematics analyze BAG`: check a recording of the node against the model, offline.
 
-The recording is read and decoded by :mod:`gear_kinematics.offline.recording`; the model is
-then evaluated once, vectorised, at every recorded actuator length, and the recorded outputs
-are compared with it (see :func:`analyze_recording`). The report and the command are
+The recording is read once, file by file and chunk by chunk
+(:func:`gear_kinematics.offline.recording.read_gear`); the model is evaluated, vectorised,
+at every recorded actuator length as each block of the recording goes by, and the recorded
+outputs are compared with it (:class:`gear_kinematics.offline.accumulate.AnalysisGear`):
+counts, extremes, the time at each level of the statuses and the largest deviations are
+kept, not the messages, so memory does not grow with the recording's length. What the
+figures are is :func:`analyze_recording`'s docstring. The report and the command are
 :mod:`gear_kinematics.cli.analyze`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 import dataclasses
 from dataclasses import dataclass
-import math
 import os
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from gear_kinematics.bag.reader import FileRead, READ_INDEXED, READ_STREAMING
-from gear_kinematics.errors import AnalysisError, AssemblyError
+from gear_kinematics.errors import AnalysisError
 from gear_kinematics.model.geometry import Geometry
-from gear_kinematics.model.kinematics import assembles, d2_mm, FloatArray, Solution, solve
 from gear_kinematics.model.topology import JOINT_NAMES, MOBILE_JOINTS
+from gear_kinematics.offline.accumulate import AnalysisGear, Maxima
 from gear_kinematics.offline.recording import (
     DecodeStats,
     DEG_PER_RAD,
     DiagnosticSample,
     IntArray,
     MM_PER_M,
+    OnProgress,
+    read_gear,
     read_recording,
     Recording,
+    RecordingInfo,
     TOPIC_JOINT_STATES,
     TOPIC_JOINTS,
     TOPIC_LENGTH,
 )
 from gear_kinematics.ros import diagnostics as health
-from gear_kinematics.wire.si import joint_states_si, M_PER_MM, NS_PER_S
+from gear_kinematics.wire.si import NS_PER_S
+
+#: The statuses whose time at each level the analysis reports.
+STATUSES = (health.DYAD, health.INPUT, health.FAULT_INJECTION)
 
 
 @dataclass(frozen=True)
@@ -110,6 +118,7 @@ class Analysis:
     namespace: str = ''          # the gear's namespace ('' for the root)
     geometry_source: str = ''    # which geometry the model was evaluated with (for the report)
     fault_levels: LevelTimes | None = None   # 'Fault injection' (command mode): WARN = a fault
+    missing_files: tuple[str, ...] = ()      # listed in metadata.yaml, not there (--partial)
 
     @property
     def fault_active_s(self) -> float | None:
@@ -179,6 +188,7 @@ class Analysis:
                          'verified': self.decoding.verified},
             'namespace': self.namespace or '/',
             'geometry': self.geometry_source,
+            **({'missing_files': list(self.missing_files)} if self.missing_files else {}),
         }
 
 
@@ -196,58 +206,76 @@ def level_times_s(samples: Sequence[DiagnosticSample], end_time_ns: int) -> Leve
     unknown and counts nowhere. The node publishes a status at once when its level changes
     and every second otherwise, so this is exact to within the recording's timing.
     """
-    times = np.array([s.log_time_ns for s in samples] + [end_time_ns], dtype=np.int64)
+    return _level_times(np.array([s.log_time_ns for s in samples], dtype=np.int64),
+                        np.array([s.level for s in samples], dtype=np.int64), end_time_ns)
+
+
+def _level_times(log_time_ns: IntArray, levels: IntArray, end_time_ns: int) -> LevelTimes:
+    # The sums are over every interval at once: the statuses, about one a second, are kept.
+    times = np.concatenate([log_time_ns, np.array([end_time_ns], dtype=np.int64)])
     durations = np.maximum(np.diff(times), 0) / NS_PER_S
-    levels = np.array([s.level for s in samples], dtype=np.int64)
     total = {level: float(np.sum(durations[levels == level]))
              for level in (health.OK, health.WARN, health.ERROR, health.STALE)}
     return LevelTimes(total[health.OK], total[health.WARN], total[health.ERROR],
-                      total[health.STALE], len(samples))
+                      total[health.STALE], int(levels.size))
 
 
-def _status_times(recording: Recording, name: str) -> LevelTimes | None:
-    suffix = f': {name}'
-    samples = [d for d in recording.diagnostics if d.name == name or d.name.endswith(suffix)]
-    return level_times_s(samples, recording.end_time_ns) if samples else None
+def _deviations(maxima: Maxima, row: int | None, names: Sequence[str], units: Sequence[str],
+                start_ns: int) -> dict[str, Deviation]:
+    """The :class:`Deviation` of each column of ``maxima`` (of its row ``row``, if given)."""
+    error, at, samples = maxima.error, maxima.log_time_ns, maxima.samples
+    if row is not None:
+        error, at, samples = error[row], at[row], samples[row]
+    out = {}
+    for j, (name, unit) in enumerate(zip(names, units, strict=True)):
+        if not samples[j]:
+            out[name] = Deviation(unit, None, None, None, 0)
+        else:
+            log_time = int(at[j])
+            out[name] = Deviation(unit, float(error[j]), log_time,
+                                  (log_time - start_ns) / NS_PER_S, int(samples[j]))
+    return out
 
 
-def _latest_at_or_before(times: IntArray, at: IntArray) -> IntArray:
-    """Index of the latest of sorted ``times`` at or before each of ``at`` (-1: none)."""
-    return np.searchsorted(times, at, side='right') - 1
-
-
-def _deviation(unit: str, error: FloatArray, log_time: IntArray, start_ns: int) -> Deviation:
-    ok = np.isfinite(error)
-    if not np.any(ok):
-        return Deviation(unit, None, None, None, 0)
-    masked = np.where(ok, error, -1.0)
-    i = int(np.argmax(masked))
-    return Deviation(unit, float(error[i]), int(log_time[i]), (int(log_time[i]) - start_ns)
-                     / NS_PER_S, int(np.count_nonzero(ok)))
-
-
-class _Stations:
-    """The model solved at the assembled stations of one series of actuator lengths.
-
-    ``ok`` marks the lengths that are positive, finite and assemble the linkage; ``index``
-    maps each length to its row of ``solution`` (-1 where not ``ok``).
-    """
-
-    def __init__(self, geometry: Geometry, s_mm: FloatArray, s_dot_mm_s: FloatArray) -> None:
-        self.s_mm = s_mm
-        self.finite = np.isfinite(s_mm) & (s_mm > 0.0)
-        self.ok = self.finite & assembles(geometry, np.where(self.finite, s_mm,
-                                                             geometry.s0_mm))
-        self.index = np.full(s_mm.shape, -1, dtype=np.intp)
-        self.index[self.ok] = np.arange(int(np.count_nonzero(self.ok)))
-        s_dot = np.where(np.isfinite(s_dot_mm_s), s_dot_mm_s, 0.0)[self.ok]
-        self.solution: Solution | None = None
-        if np.any(self.ok):
-            try:
-                self.solution = solve(geometry, s_mm[self.ok], s_dot)
-            except AssemblyError as exc:
-                raise AnalysisError(f'the model cannot be evaluated at a recorded length: '
-                                    f'{exc}') from None
+def _analysis(info: RecordingInfo | Recording, gear: AnalysisGear, geometry: Geometry,
+              levels: Callable[[str], LevelTimes | None]) -> Analysis:
+    """The figures of an analysed gear (see :func:`analyze_recording`)."""
+    for series, present in ((gear.by_states, gear.states_with_s),
+                            (gear.by_lengths, gear.has_lengths)):
+        if present and series.error is not None:
+            raise series.error
+    if gear.has_lengths:
+        stations, length_topic = gear.by_lengths, TOPIC_LENGTH
+    elif gear.states_with_s:
+        stations, length_topic = gear.by_states, TOPIC_JOINT_STATES
+    else:
+        what = ('joint_states has no actuator_ab position' if gear.has_states else
+                f'no message on {TOPIC_LENGTH} nor {TOPIC_JOINT_STATES}')
+        raise AnalysisError(f'{info.source}: nothing to analyse: {what}')
+    lo, hi = sorted((geometry.s0_mm, geometry.s_end_mm))
+    s_min, s_max = stations.s_min_mm, stations.s_max_mm
+    fraction = 0.0
+    if s_min is not None and s_max is not None and hi > lo:
+        fraction = max(0.0, min(s_max, hi) - max(s_min, lo)) / (hi - lo)
+    dyad = stations.dyad(geometry)
+    start = info.start_time_ns
+    states = (_deviations(gear.state_deviation, None, JOINT_NAMES,
+                          ['m'] + ['rad'] * (len(JOINT_NAMES) - 1), start)
+              if gear.has_states else {})
+    joints = (_deviations(gear.joints_deviation, gear.pairing(), MOBILE_JOINTS,
+                          ['m'] * len(MOBILE_JOINTS), start)
+              if gear.has_joints else {})
+    return Analysis(
+        source=info.source, files=info.files, messages_per_topic=info.messages_per_topic,
+        start_time_ns=info.start_time_ns, end_time_ns=info.end_time_ns,
+        length_topic=length_topic, samples=stations.samples,
+        samples_not_assembled=stations.samples - stations.solved,
+        s_min_mm=s_min, s_max_mm=s_max, stroke_min_mm=lo, stroke_max_mm=hi,
+        stroke_fraction=fraction, joint_states_deviation=states, joints_deviation=joints,
+        d2_max_mm=dyad[0], d2_min_mm=dyad[1], mu_H_max_deg=dyad[2], mu_H_min_deg=dyad[3],
+        gamma_min_deg=geometry.gamma_min_deg, criterion_met=dyad[4],
+        dyad_levels=levels(health.DYAD), input_levels=levels(health.INPUT),
+        decoding=info.decoding, fault_levels=levels(health.FAULT_INJECTION))
 
 
 def analyze_recording(recording: Recording, geometry: Geometry) -> Analysis:
@@ -270,149 +298,54 @@ def analyze_recording(recording: Recording, geometry: Geometry) -> Analysis:
       with a fault injected (the 'Fault injection' status WARN, command mode): see
       :func:`level_times_s`.
 
+    This takes a recording read whole into columns; :func:`analyze` reads and analyses a
+    recording in one pass, in bounded memory, to the same figures.
+
     Raises
     ------
     AnalysisError
         If the recording has neither ``actuator/length`` nor ``joint_states`` with an
         actuator_ab position.
     """
-    lengths, states = recording.lengths, recording.joint_states
-    state_stations = length_stations = None
-    if states is not None and np.any(np.isfinite(states.columns['position'][:, 0])):
-        state_stations = _Stations(geometry, states.columns['position'][:, 0] * MM_PER_M,
-                                   states.columns['s_dot'][:, 0] * MM_PER_M)
-    if lengths is not None:
-        s_m = lengths.columns['data'][:, 0]
-        length_stations = _Stations(geometry, s_m * MM_PER_M, np.zeros_like(s_m))
-    if length_stations is not None:
-        stations, length_topic = length_stations, TOPIC_LENGTH
-    elif state_stations is not None:
-        stations, length_topic = state_stations, TOPIC_JOINT_STATES
-    else:
-        what = ('joint_states has no actuator_ab position' if states is not None else
-                f'no message on {TOPIC_LENGTH} nor {TOPIC_JOINT_STATES}')
-        raise AnalysisError(f'{recording.source}: nothing to analyse: {what}')
+    gear = AnalysisGear(geometry)
+    gear.whole = True
+    lengths, states, joints = (None if s is None else s.rows() for s in (
+        recording.lengths, recording.joint_states, recording.joints))
+    gear.release(lengths, states, joints, None, True)
 
-    s_mm = stations.s_mm[stations.finite]
-    lo, hi = sorted((geometry.s0_mm, geometry.s_end_mm))
-    s_min = float(np.min(s_mm)) if s_mm.size else None
-    s_max = float(np.max(s_mm)) if s_mm.size else None
-    fraction = 0.0
-    if s_min is not None and s_max is not None and hi > lo:
-        fraction = max(0.0, min(s_max, hi) - max(s_min, lo)) / (hi - lo)
-    dyad = _dyad_summary(geometry, stations)
-    return Analysis(
-        source=recording.source, files=recording.files,
-        messages_per_topic=recording.messages_per_topic,
-        start_time_ns=recording.start_time_ns, end_time_ns=recording.end_time_ns,
-        length_topic=length_topic, samples=int(stations.s_mm.size),
-        samples_not_assembled=int(stations.s_mm.size - np.count_nonzero(stations.ok)),
-        s_min_mm=s_min, s_max_mm=s_max, stroke_min_mm=lo, stroke_max_mm=hi,
-        stroke_fraction=fraction,
-        joint_states_deviation=_joint_states_deviation(recording, state_stations),
-        joints_deviation=_joints_deviation(recording, state_stations, length_stations),
-        d2_max_mm=dyad[0], d2_min_mm=dyad[1], mu_H_max_deg=dyad[2], mu_H_min_deg=dyad[3],
-        gamma_min_deg=geometry.gamma_min_deg, criterion_met=dyad[4],
-        dyad_levels=_status_times(recording, health.DYAD),
-        input_levels=_status_times(recording, health.INPUT), decoding=recording.decoding,
-        fault_levels=_status_times(recording, health.FAULT_INJECTION))
+    def levels(kind: str) -> LevelTimes | None:
+        suffix = f': {kind}'
+        samples = [d for d in recording.diagnostics if d.name == kind or d.name.endswith(suffix)]
+        return level_times_s(samples, recording.end_time_ns) if samples else None
 
-
-def _dyad_summary(geometry: Geometry, stations: _Stations
-                  ) -> tuple[float | None, float | None, float | None, float | None, bool]:
-    """d2 max and min (mm), mu_H max and min (deg), and the criterion, over the stations."""
-    with np.errstate(invalid='ignore'):
-        d2 = d2_mm(geometry, stations.s_mm[stations.finite])
-    d2 = d2[np.isfinite(d2)]          # triangle ABC closes: d2 exists, whether or not I does
-    d2_max = float(np.max(d2)) if d2.size else None
-    d2_min = float(np.min(d2)) if d2.size else None
-    if stations.solution is None:
-        return d2_max, d2_min, None, None, False
-    mu = np.asarray(stations.solution.mu_H_deg)
-    gamma = geometry.gamma_min_deg
-    dead_centre = d2.size > mu.size
-    met = not dead_centre and bool(np.all((mu >= gamma) & (mu <= 180.0 - gamma)))
-    return d2_max, d2_min, float(np.max(mu)), float(np.min(mu)), met
-
-
-def _joint_states_deviation(recording: Recording, stations: _Stations | None
-                            ) -> dict[str, Deviation]:
-    """joint_states against the model at its own s (actuator_ab: against the input)."""
-    states, lengths = recording.joint_states, recording.lengths
-    if states is None:
-        return {}
-    recorded = states.columns['position']
-    model = np.full(recorded.shape, np.nan)
-    if stations is not None and stations.solution is not None:
-        model[stations.ok] = joint_states_si(stations.solution)[0]
-    error = np.abs(np.remainder(recorded - model + math.pi, 2.0 * math.pi) - math.pi)
-    if lengths is not None:
-        k = _latest_at_or_before(lengths.log_time_ns, states.log_time_ns)
-        paired = np.where(k >= 0, lengths.columns['data'][np.maximum(k, 0), 0], np.nan)
-        error[:, 0] = np.abs(recorded[:, 0] - paired)
-    else:
-        error[:, 0] = np.nan  # s itself is the station: nothing independent to compare
-    return {name: _deviation('m' if j == 0 else 'rad', error[:, j], states.log_time_ns,
-                             recording.start_time_ns)
-            for j, name in enumerate(JOINT_NAMES)}
-
-
-def _joints_deviation(recording: Recording, state_stations: _Stations | None,
-                      length_stations: _Stations | None) -> dict[str, Deviation]:
-    """mechanism/joints against the model at the s each message was solved for."""
-    joints, states, lengths = recording.joints, recording.joint_states, recording.lengths
-    if joints is None:
-        return {}
-    model_xy = np.full(joints.columns['xy'].shape, np.nan)
-    todo = np.ones(joints.size, dtype=bool)
-
-    def fill(stations: _Stations | None, index: IntArray, found: npt.NDArray[np.bool_]
-             ) -> None:
-        nonlocal todo
-        if stations is None or stations.solution is None:
-            return
-        found = found & todo
-        row = stations.index[np.where(found, index, 0)]
-        use = found & (row >= 0)
-        model_xy[use] = _positions_m(stations.solution, row[use])
-        todo = todo & ~found
-
-    if states is not None:
-        stamps = states.stamp_ns
-        if np.unique(stamps).size == stamps.size:  # stamps identify the updates
-            order = np.argsort(stamps)
-            at = np.minimum(np.searchsorted(stamps[order], joints.stamp_ns), stamps.size - 1)
-            fill(state_stations, order[at], stamps[order][at] == joints.stamp_ns)
-    for series, stations in ((lengths, length_stations), (states, state_stations)):
-        if series is not None and np.any(todo):
-            k = _latest_at_or_before(series.log_time_ns, joints.log_time_ns)
-            fill(stations, k, k >= 0)
-    diff = (joints.columns['xy'] - model_xy).reshape(joints.size, len(MOBILE_JOINTS), 2)
-    distance = np.hypot(diff[:, :, 0], diff[:, :, 1])
-    return {name: _deviation('m', distance[:, j], joints.log_time_ns, recording.start_time_ns)
-            for j, name in enumerate(MOBILE_JOINTS)}
-
-
-def _positions_m(solution: Solution, rows: npt.NDArray[np.intp]) -> FloatArray:
-    """x, y of every MOBILE_JOINTS joint at the given stations, in m, shape (n, 18)."""
-    xy = np.stack([solution.position[name][rows] for name in MOBILE_JOINTS], axis=1)
-    return np.asarray(xy.reshape(rows.size, -1) * M_PER_MM)
+    return _analysis(recording, gear, geometry, levels)
 
 
 def analyze(path: str | os.PathLike[str], geometry: Geometry, *,
-            namespace: str | None = None, geometry_source: str = '') -> Analysis:
-    """Read the recording at ``path`` and analyse it (:func:`analyze_recording`).
+            namespace: str | None = None, geometry_source: str = '', partial: bool = False,
+            on_progress: OnProgress | None = None) -> Analysis:
+    """Read the recording at ``path`` once and analyse it (see :func:`analyze_recording`).
 
-    ``namespace`` chooses the gear of a recording that holds several
-    (:func:`gear_kinematics.offline.recording.read_recording`); ``geometry_source`` is the
+    ``namespace`` chooses the gear of a recording that holds several, ``partial`` reads the
+    files present of a bag whose metadata.yaml lists missing ones, and ``on_progress``
+    is given the bytes read as reading goes
+    (:func:`gear_kinematics.offline.recording.read_gear`); ``geometry_source`` is the
     report's line saying which geometry ``geometry`` is.
     """
-    recording = read_recording(path, namespace=namespace)
-    return dataclasses.replace(analyze_recording(recording, geometry),
-                               namespace=recording.namespace, geometry_source=geometry_source)
+    info, gear = read_gear(path, lambda: AnalysisGear(geometry), namespace=namespace,
+                           statuses=STATUSES, partial=partial, on_progress=on_progress)
+
+    def levels(kind: str) -> LevelTimes | None:
+        found = info.statuses.of(kind)
+        return None if found is None else _level_times(*found, info.end_time_ns)
+
+    analysis = _analysis(info, gear, geometry, levels)
+    return dataclasses.replace(analysis, namespace=info.namespace,
+                               geometry_source=geometry_source, missing_files=info.missing_files)
 
 
 __all__ = [
     'Analysis', 'AnalysisError', 'DecodeStats', 'Deviation', 'DiagnosticSample', 'LevelTimes',
-    'Recording', 'analyze', 'analyze_recording', 'level_times_s', 'read_mode', 'read_recording',
+    'Recording', 'STATUSES', 'analyze', 'analyze_recording', 'level_times_s', 'read_mode',
+    'read_recording',
 ]

@@ -33,9 +33,11 @@ from gear_kinematics.model.kinematics import FloatArray, Solution, solve
 from gear_kinematics.model.topology import MOBILE_JOINTS
 from gear_kinematics.offline.reference import (
     BoolArray,
+    InstantsCheck,
     QUANTITIES,
     ReferenceSeries,
     ReferenceTable,
+    TIME_TOLERANCE_S,
 )
 
 #: The unit and label of each compared quantity (:data:`QUANTITIES`, Table 3's order).
@@ -53,8 +55,6 @@ OFFSET_SEARCH = 3
 #: other metric. 1e-6 keeps the paper's ill-conditioned 15.96 % sample of H (|q_an| = 0.1 %
 #: of the amplitude, Section 3.3) in the table.
 LOCAL_FLOOR = 1e-6
-#: Reference instants may exceed the stroke [0, T] by this much (export rounding), in s.
-TIME_TOLERANCE_S = 1e-6
 #: JSON keys of one quantity, in order.
 METRIC_KEYS = ('rmse', 'emax', 'max_local_pct', 'mean_norm_pct', 'max_norm_pct')
 #: Fixed joint about which each mobile joint turns: its path is a circle about it.
@@ -285,23 +285,12 @@ def _velocity_rmse(analytical: FloatArray, reference: ReferenceSeries, mode: str
 
 def check_instants(geometry: Geometry, t_s: FloatArray, source: str) -> None:
     """Raise unless ``t_s`` is finite, strictly increasing and inside the stroke [0, T]."""
-    if t_s.ndim != 1 or t_s.size == 0:
-        raise ReferenceDataError(f'{source}: no samples')
-    bad = np.flatnonzero(~np.isfinite(t_s))
-    if bad.size:
-        raise ReferenceDataError(f'{source}: t_s is missing or not finite at sample {bad[0]}')
-    back = np.flatnonzero(np.diff(t_s) <= 0.0)
-    if back.size:
-        i = int(back[0])
-        raise ReferenceDataError(
-            f'{source}: t_s is not strictly increasing: sample {i + 1} (t = {t_s[i + 1]:g} s) '
-            f'follows t = {t_s[i]:g} s')
-    end = geometry.stroke_time_s
-    out = np.flatnonzero((t_s < -TIME_TOLERANCE_S) | (t_s > end + TIME_TOLERANCE_S))
-    if out.size:
-        i = int(out[0])
-        raise ReferenceDataError(
-            f'{source}: t = {t_s[i]:g} s at sample {i} is outside the stroke [0, {end:g}] s')
+    check = InstantsCheck(geometry.stroke_time_s)
+    if t_s.ndim == 1:
+        check.add(t_s)
+    error = check.error(source)
+    if error is not None:
+        raise ReferenceDataError(error)
 
 
 def compare_reference(geometry: Geometry, table: ReferenceTable, *,
@@ -423,6 +412,6 @@ def _search_offset(v_an: Mapping[str, FloatArray], v_ref: Mapping[str, Reference
 __all__ = [
     'Comparison', 'DEFAULT_JOINTS', 'LABELS', 'LOCAL_FLOOR', 'METRIC_KEYS', 'Metrics',
     'OFFSET_SEARCH', 'OffsetSearch', 'PIVOT', 'QUANTITIES', 'QuantityComparison',
-    'ReferenceSeries', 'ReferenceTable', 'UNITS', 'check_instants', 'compare_reference',
-    'error_metrics', 'shift_samples', 'tangential_velocity_mm_s',
+    'ReferenceSeries', 'ReferenceTable', 'TIME_TOLERANCE_S', 'UNITS', 'check_instants',
+    'compare_reference', 'error_metrics', 'shift_samples', 'tangential_velocity_mm_s',
 ]

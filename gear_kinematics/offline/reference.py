@@ -20,18 +20,20 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
+from gear_kinematics.bag.reader import missing_files
 from gear_kinematics.errors import ReferenceDataError
 from gear_kinematics.model.geometry import Geometry
 from gear_kinematics.model.kinematics import FloatArray
 from gear_kinematics.model.topology import MOBILE_JOINTS
-from gear_kinematics.offline.recording import (
+from gear_kinematics.offline.decode import (
+    IntArray,
     MM_PER_M,
-    read_recording,
     TOPIC_JOINT_STATES,
     TOPIC_JOINTS,
     TOPIC_LENGTH,
-    TopicSeries,
 )
+from gear_kinematics.offline.ordering import Paired, Rows
+from gear_kinematics.offline.recording import OnProgress, read_gear
 from gear_kinematics.wire.si import NS_PER_S
 
 BoolArray = npt.NDArray[np.bool_]
@@ -42,6 +44,8 @@ _SUFFIX = {'x': 'x_mm', 'y': 'y_mm', 'v': 'v_mm_s', 'a': 'a_mm_s2'}
 _COLUMN = {f'{p}_{_SUFFIX[q]}': (p, q) for p in MOBILE_JOINTS for q in QUANTITIES}
 #: Text cells read as a missing value (GIM writes the null first velocity as an empty cell).
 _MISSING_TEXT = frozenset({'', 'nan', 'null', 'none', 'na', 'n/a', '-'})
+#: Reference instants may exceed the stroke [0, T] by this much (export rounding), in s.
+TIME_TOLERANCE_S = 1e-6
 
 
 @dataclass(frozen=True)
@@ -67,6 +71,7 @@ class ReferenceTable:
     source: str
     t_s: FloatArray  # shape (N,), strictly increasing
     series: Mapping[tuple[str, str], ReferenceSeries]
+    missing_files: tuple[str, ...] = ()  # of a recording read with partial
 
     @property
     def joints(self) -> tuple[str, ...]:
@@ -151,14 +156,173 @@ def is_recording(path: str | os.PathLike[str]) -> bool:
     return file.is_dir() or file.suffix.lower() == '.mcap'
 
 
+class InstantsCheck:
+    """Whether instants are finite, strictly increasing and inside the stroke [0, T].
+
+    Fed block by block (:meth:`add`); :meth:`error` names the first fault of the first kind
+    found (not finite, then not increasing, then outside), as over all the instants at once.
+    """
+
+    def __init__(self, stroke_time_s: float) -> None:
+        self.end_s = stroke_time_s
+        self.samples = 0
+        self._last: float | None = None
+        self._not_finite: int | None = None
+        self._back: tuple[int, float, float] | None = None
+        self._outside: tuple[int, float] | None = None
+
+    @property
+    def failed(self) -> bool:
+        """Whether a fault was found."""
+        return not (self._not_finite is None and self._back is None and self._outside is None)
+
+    def add(self, t_s: FloatArray) -> None:
+        """The next instants, in s."""
+        if not t_s.size:
+            return
+        n = self.samples
+        bad = np.flatnonzero(~np.isfinite(t_s))
+        if self._not_finite is None and bad.size:
+            self._not_finite = n + int(bad[0])
+        run = t_s if self._last is None else np.concatenate([[self._last], t_s])
+        base = n if self._last is None else n - 1
+        back = np.flatnonzero(np.diff(run) <= 0.0)
+        if self._back is None and back.size:
+            i = int(back[0])
+            self._back = (base + i, float(run[i]), float(run[i + 1]))
+        out = np.flatnonzero((t_s < -TIME_TOLERANCE_S) | (t_s > self.end_s + TIME_TOLERANCE_S))
+        if self._outside is None and out.size:
+            self._outside = (n + int(out[0]), float(t_s[out[0]]))
+        self.samples = n + int(t_s.size)
+        self._last = float(t_s[-1])
+
+    def error(self, source: str) -> str | None:
+        """The one-line error of the instants, or None if they are fine."""
+        if not self.samples:
+            return f'{source}: no samples'
+        if self._not_finite is not None:
+            return f'{source}: t_s is missing or not finite at sample {self._not_finite}'
+        if self._back is not None:
+            i, before, after = self._back
+            return (f'{source}: t_s is not strictly increasing: sample {i + 1} (t = {after:g} '
+                    f's) follows t = {before:g} s')
+        if self._outside is not None:
+            i, t = self._outside
+            return (f'{source}: t = {t:g} s at sample {i} is outside the stroke '
+                    f'[0, {self.end_s:g}] s')
+        return None
+
+
+class _Table:
+    """One way a recording's reference may turn out: its kept joints rows as they come.
+
+    ``by_rate``: only the joints messages solved at the config rate (the recording has
+    joint_states with velocities), else all; ``by_length``: instants from the latest length
+    at or before each message, first stroke only (the recording has actuator/length), else
+    from the header stamps.
+    """
+
+    def __init__(self, by_rate: bool, by_length: bool, geometry: Geometry) -> None:
+        self.by_rate, self.by_length = by_rate, by_length
+        self.kept = 0                         # messages through the rate test
+        self.reach = -math.inf                # the first stroke's furthest length so far
+        self.first_stamp: int | None = None
+        self.check = InstantsCheck(geometry.stroke_time_s)
+        self.t_s: list[FloatArray] = []
+        self.values: list[FloatArray] = []    # (n, joints, quantities)
+
+    def add(self, geometry: Geometry, joints: Rows, keep: BoolArray, s_mm: FloatArray) -> None:
+        """Rows of ``joints`` through the rate test (``keep``), with their lengths' s."""
+        rows = np.flatnonzero(keep)
+        self.kept += int(rows.size)
+        if self.by_length:
+            s = s_mm[rows]                          # NaN: no length at or before
+            v = math.copysign(1.0, geometry.rate_mm_s) * s
+            before = np.fmax.accumulate(np.concatenate([[self.reach], v]))
+            on = v > before[:-1]                    # beyond every earlier one
+            self.reach = float(before[-1])
+            rows = rows[on]
+            t_s = (s[on] - geometry.s0_mm) / geometry.rate_mm_s
+        else:
+            stamps = joints.stamp_ns[rows]
+            if self.first_stamp is None and stamps.size:
+                self.first_stamp = int(stamps[0])
+            t_s = (stamps - (self.first_stamp or 0)) / NS_PER_S
+        self.check.add(np.asarray(t_s, dtype=float))
+        if rows.size and not self.check.failed:  # else the comparison will be refused
+            self.t_s.append(np.asarray(t_s, dtype=float))
+            self.values.append(_values(joints.take(rows)))
+
+
+def _values(joints: Rows) -> FloatArray:
+    """x, y (mm), |v| (mm/s) and |a| (mm/s^2) of each mobile joint, shape (n, 9, 4)."""
+    out = np.empty((len(joints), len(MOBILE_JOINTS), len(QUANTITIES)))
+    xy, vxy, axy = joints['xy'], joints['vxy'], joints['axy']
+    for j in range(len(MOBILE_JOINTS)):
+        out[:, j, 0] = xy[:, 2 * j] * MM_PER_M
+        out[:, j, 1] = xy[:, 2 * j + 1] * MM_PER_M
+        out[:, j, 2] = _magnitude(vxy, j) * MM_PER_M
+        out[:, j, 3] = _magnitude(axy, j) * MM_PER_M
+    return out
+
+
+class ReferenceGear(Paired):
+    """A recording's reference, built from its rows in log-time order.
+
+    See :func:`read_reference_bag`: the kept joints rows of each way the reference may turn
+    out (:class:`_Table`), until the recording has said which.
+    """
+
+    strict_stamps = True
+    _shared = ('geometry',)
+
+    def __init__(self, geometry: Geometry) -> None:
+        super().__init__()
+        self.geometry = geometry
+        self.rated = False   # some joint_states has a finite actuator_ab velocity
+        self.tables = {(r, s): _Table(r, s, geometry) for r in (True, False)
+                       for s in (True, False)}
+
+    def lengths(self, rows: Rows) -> Rows:
+        """Remember the lengths."""
+        return Rows(rows.log_time_ns, {'data': rows['data']})
+
+    def states(self, rows: Rows, length: IntArray) -> Rows:
+        """Remember each state's s_dot."""
+        s_dot = rows['s_dot']
+        self.rated = self.rated or bool(np.any(np.isfinite(s_dot[:, 0])))
+        return Rows(rows.log_time_ns, {'s_dot': s_dot})
+
+    def joints(self, rows: Rows, length: IntArray, state: IntArray, partner: IntArray
+               ) -> None:
+        """Add the joints rows to each table the recording may still turn out to need."""
+        self.tables = {k: t for k, t in self.tables.items()
+                       if (not self.rated or t.by_rate)
+                       and (not self.has_lengths or t.by_length)}
+        rate_m_s = self.geometry.rate_mm_s / MM_PER_M
+        s_dot = np.full(len(rows), np.nan)
+        if self.recent_states is not None:
+            s_dot = np.where(partner >= 0, self.recent_states['s_dot'][np.maximum(partner, 0), 0],
+                             np.nan)
+        at_rate = np.abs(s_dot - rate_m_s) <= 1e-9 * abs(rate_m_s)
+        s_mm = np.full(len(rows), np.nan)
+        if self.recent_lengths is not None:
+            s_mm = np.where(length >= 0, self.recent_lengths['data'][np.maximum(length, 0), 0]
+                            * MM_PER_M, np.nan)
+        for table in self.tables.values():
+            table.add(self.geometry, rows,
+                      at_rate if table.by_rate else np.ones(len(rows), dtype=bool), s_mm)
+
+
 def read_reference_bag(path: str | os.PathLike[str], geometry: Geometry, *,
-                       namespace: str | None = None) -> ReferenceTable:
-    """Decode a recording of the node into a reference table.
+                       namespace: str | None = None, partial: bool = False,
+                       on_progress: OnProgress | None = None) -> ReferenceTable:
+    """Decode a recording of the node into a reference table, in one pass.
 
     Reads ``mechanism/joints`` (trajectory_msgs/MultiDOFJointTrajectory: joint_names and
     points[0] translations in m, linear velocities in m/s, linear accelerations in m/s^2) and
     ``actuator/length`` (std_msgs/Float64, m) through
-    :func:`gear_kinematics.offline.recording.read_recording` (the same reader as ``analyze``).
+    :func:`gear_kinematics.offline.recording.read_gear` (the same reader as ``analyze``).
     Each joints message is paired with the latest actuator length logged at or before it (log
     times in integer ns), and its instant is the one of the constant-rate law at that length,
     t = (s - s0) / rate, so the model is evaluated at the length the node solved. Without an
@@ -170,87 +334,47 @@ def read_reference_bag(path: str | os.PathLike[str], geometry: Geometry, *,
     ``joint_states``, a joints message is kept only if the s_dot solved with it (velocity of
     ``actuator_ab``, same header stamp in ns) is the config's rate, and only while s keeps
     growing. The node's own recordings hold at the stroke ends and may loop back; those
-    samples are not on the paper's law, so they are left out, not compared.
-    ``namespace`` chooses the gear of a recording that holds several.
+    samples are not on the paper's law, so they are left out, not compared: what is kept
+    is one stroke, whatever the recording's length.
+    ``namespace`` chooses the gear of a recording that holds several; ``partial`` and
+    ``on_progress`` are :func:`~gear_kinematics.offline.recording.read_gear`'s.
 
     Raises
     ------
     ReferenceDataError
-        When the recording holds no ``mechanism/joints`` message, or none on the law.
+        When the recording holds no ``mechanism/joints`` message, or none on the law, or its
+        instants are not increasing or leave the stroke (compare's check, made here as the
+        instants come, so that a long recording off the law is not held to be refused).
     BagError, AnalysisError
         When the recording cannot be read or decoded.
     """
     source = Path(path)
-    recording = read_recording(source, topics=(TOPIC_LENGTH, TOPIC_JOINT_STATES, TOPIC_JOINTS),
-                               motion=True, namespace=namespace)
-    joints = recording.joints
-    if joints is None:
+    _, gear = read_gear(source, lambda: ReferenceGear(geometry),
+                        topics=(TOPIC_LENGTH, TOPIC_JOINT_STATES, TOPIC_JOINTS), motion=True,
+                        namespace=namespace, partial=partial, on_progress=on_progress)
+    missing = tuple(missing_files(source)) if partial else ()
+    if not gear.has_joints:
         raise ReferenceDataError(f'{source}: no message on {TOPIC_JOINTS}')
-    keep = np.ones(joints.size, dtype=bool)
-    states = recording.joint_states
-    if states is not None and np.any(np.isfinite(states.columns['s_dot'][:, 0])):
-        # The s_dot each update was solved with, by its header stamp (the last one wins).
-        s_dot_m_s = dict(zip(states.stamp_ns.tolist(), states.columns['s_dot'][:, 0].tolist(),
-                             strict=True))
-        rate_m_s = geometry.rate_mm_s / MM_PER_M
-        keep = np.array([abs(s_dot_m_s.get(stamp, math.nan) - rate_m_s) <= 1e-9 * abs(rate_m_s)
-                         for stamp in joints.stamp_ns.tolist()], dtype=bool)
-        if not np.any(keep):
-            raise ReferenceDataError(f'{source}: no {TOPIC_JOINTS} message solved at the '
-                                     f'config rate {geometry.rate_mm_s:g} mm/s')
-    return table_from_series(str(source), geometry, joints, keep, recording.lengths)
-
-
-def table_from_series(source: str, geometry: Geometry, joints: TopicSeries,
-                      keep: BoolArray, lengths: TopicSeries | None) -> ReferenceTable:
-    """Build a reference table from decoded series (see :func:`read_reference_bag`).
-
-    Parameters
-    ----------
-    joints : TopicSeries
-        The ``mechanism/joints`` messages, in log-time order.
-    keep : numpy.ndarray of bool, shape (N,)
-        Which of them to use.
-    lengths : TopicSeries or None
-        The ``actuator/length`` messages, in log-time order.
-    """
-    rows = np.flatnonzero(keep)
-    if lengths is not None:
-        index = np.searchsorted(lengths.log_time_ns, joints.log_time_ns[rows], side='right') - 1
-        solved = index >= 0                    # joints solved before any length are dropped
-        s_mm = np.full(rows.size, np.nan)
-        s_mm[solved] = lengths.columns['data'][index[solved], 0] * MM_PER_M
-        # The first stroke only: each kept length beyond every earlier one (holds, returns
-        # and later cycles would make the law's instants repeat).
-        direction = math.copysign(1.0, geometry.rate_mm_s)
-        reach = -math.inf
-        for i in np.flatnonzero(solved):
-            if direction * s_mm[i] > reach:
-                reach = direction * s_mm[i]
-            else:
-                solved[i] = False
-        if not np.any(solved):
-            raise ReferenceDataError(f'{source}: every {TOPIC_JOINTS} message precedes the '
-                                     f'first {TOPIC_LENGTH} message')
-        t_s = (s_mm[solved] - geometry.s0_mm) / geometry.rate_mm_s
-        rows = rows[solved]
-    else:
-        stamps = joints.stamp_ns[rows]
-        t_s = (stamps - stamps[0]) / NS_PER_S
-    columns = joints.columns
+    table = gear.tables[(gear.rated, gear.has_lengths)]
+    if table.by_rate and not table.kept:
+        raise ReferenceDataError(f'{source}: no {TOPIC_JOINTS} message solved at the '
+                                 f'config rate {geometry.rate_mm_s:g} mm/s')
+    if table.by_length and not table.check.samples:
+        raise ReferenceDataError(f'{source}: every {TOPIC_JOINTS} message precedes the '
+                                 f'first {TOPIC_LENGTH} message')
+    error = table.check.error(str(source))
+    if error is not None:
+        raise ReferenceDataError(error)
+    t_s = np.concatenate(table.t_s)
+    values = np.concatenate(table.values)
     series = {}
     for j, name in enumerate(MOBILE_JOINTS):
-        values = {
-            'x': columns['xy'][rows, 2 * j] * MM_PER_M,
-            'y': columns['xy'][rows, 2 * j + 1] * MM_PER_M,
-            'v': _magnitude(columns['vxy'][rows], j) * MM_PER_M,
-            'a': _magnitude(columns['axy'][rows], j) * MM_PER_M,
-        }
-        for q in QUANTITIES:
-            finite = np.isfinite(values[q])
+        for k, q in enumerate(QUANTITIES):
+            column = np.asarray(values[:, j, k], dtype=float)
+            finite = np.isfinite(column)
             if np.any(finite):
-                series[(name, q)] = ReferenceSeries(np.asarray(values[q], dtype=float), finite)
-    return ReferenceTable(source, np.asarray(t_s, dtype=float), series)
+                series[(name, q)] = ReferenceSeries(column, finite)
+    return ReferenceTable(str(source), t_s, series, missing)
 
 
 def _magnitude(xy: FloatArray, joint: int) -> FloatArray:
@@ -260,8 +384,13 @@ def _magnitude(xy: FloatArray, joint: int) -> FloatArray:
 
 
 def read_reference(path: str | os.PathLike[str], geometry: Geometry, *,
-                   namespace: str | None = None) -> ReferenceTable:
-    """Read a reference CSV, rosbag2 directory or .mcap file (of the gear ``namespace``)."""
+                   namespace: str | None = None, partial: bool = False,
+                   on_progress: OnProgress | None = None) -> ReferenceTable:
+    """Read a reference CSV, rosbag2 directory or .mcap file (of the gear ``namespace``).
+
+    ``partial`` and ``on_progress`` apply to a recording (:func:`read_reference_bag`).
+    """
     if is_recording(path):
-        return read_reference_bag(path, geometry, namespace=namespace)
+        return read_reference_bag(path, geometry, namespace=namespace, partial=partial,
+                                  on_progress=on_progress)
     return read_reference_csv(path)

@@ -22,6 +22,7 @@ import yaml
 from gear_kinematics.bag.reader import (
     bag_files,
     MessageBatch,
+    missing_files,
     read_file,
     READ_INDEXED,
     READ_STREAMING,
@@ -268,6 +269,34 @@ def test_resolver_honours_metadata_yaml(tmp_path: Path) -> None:
     (bag / 'metadata.yaml').unlink()
     assert bag_files(bag) == [bag / 'bag_0.mcap', bag / 'bag_1.mcap', bag / 'stray.mcap']
     assert bag_files(bag / 'stray.mcap') == [bag / 'stray.mcap']
+
+
+def test_a_listed_file_that_is_missing(tmp_path: Path) -> None:
+    """metadata.yaml lists bag_1.mcap, which is not there: one line naming it.
+
+    With ``partial`` the files present are given, and :func:`missing_files` names the rest;
+    ``directory`` (recover, which rewrites the list) leaves it out too.
+    """
+    bag = tmp_path / 'bag'
+    bag.mkdir()
+    for name in ('bag_0.mcap', 'bag_2.mcap'):
+        write_mcap(bag / name, count=2)
+    info = {'rosbag2_bagfile_information': {
+        'version': 9, 'storage_identifier': 'mcap',
+        'relative_file_paths': ['bag_0.mcap', 'bag_1.mcap', 'bag_2.mcap']}}
+    (bag / 'metadata.yaml').write_text(yaml.safe_dump(info))
+    for path in (bag, bag / 'metadata.yaml'):
+        with pytest.raises(BagError) as error:
+            bag_files(path)
+        text = str(error.value)
+        assert 'lists bag_1.mcap, which is missing' in text and '\n' not in text
+        assert '--partial' in text
+        assert bag_files(path, partial=True) == [bag / 'bag_0.mcap', bag / 'bag_2.mcap']
+        assert missing_files(path) == ['bag_1.mcap']
+    assert bag_files(bag, directory=True) == [bag / 'bag_0.mcap', bag / 'bag_2.mcap']
+    assert missing_files(bag / 'bag_0.mcap') == []
+    write_mcap(bag / 'bag_1.mcap', count=2)
+    assert len(bag_files(bag)) == 3 and missing_files(bag) == []
 
 
 @pytest.mark.parametrize('setup, message', [
