@@ -165,13 +165,15 @@ def run(hours: list[int], keep: str | None, repeat: int) -> None:
         for h in hours:
             directory, info = _bag(root, h)
             runs = [analyze_once(directory) for _ in range(repeat)]
-            wall = statistics.median(r[0] for r in runs)
+            walls = [r[0] for r in runs]
+            wall = statistics.median(walls)
             peak_kb = max(r[1] for r in runs)
             result = runs[-1][2]
             files = len(list(directory.glob('*.mcap')))
             size = sum(f.stat().st_size for f in directory.glob('*.mcap'))
             rows.append((h, files, result['message_count'], size, wall, peak_kb))
-            print(f'  {h} h: analyze {wall:.1f} s (median of {repeat}), '
+            print(f'  {h} h: analyze {wall:.1f} s (median of {repeat}: {min(walls):.1f}-'
+                  f'{max(walls):.1f}), '
                   f'{result["message_count"] / wall:,.0f} messages/s, peak RSS '
                   f'{peak_kb / 1024:.0f} MiB, load average {os.getloadavg()[0]:.2f}',
                   flush=True)
