@@ -12,7 +12,7 @@ from typing import Any
 from gear_kinematics.bag.reader import FileRead, READ_STREAMING
 from gear_kinematics.cli.progress import progress
 from gear_kinematics.model.topology import JOINT_NAMES
-from gear_kinematics.offline.analyze import Analysis, analyze, read_mode
+from gear_kinematics.offline.analyze import ActuatorForce, Analysis, analyze, read_mode
 from gear_kinematics.offline.geometry_source import choose_geometry
 from gear_kinematics.offline.recording import (
     DEG_PER_RAD,
@@ -56,6 +56,30 @@ def missing_note(missing: Sequence[str]) -> str:
     verb = 'is' if len(missing) == 1 else 'are'
     return (f'metadata.yaml lists {", ".join(missing)}, which {verb} missing: the other '
             'files were read (--partial)')
+
+
+def _force_lines(f: ActuatorForce) -> list[str]:
+    """The report's lines on the actuator force (joint_states' effort at actuator_ab)."""
+    if f.min_N is None or f.max_N is None:
+        head = '  actuator force F (effort of actuator_ab): none recorded'
+    else:
+        head = (f'  actuator force F (effort of actuator_ab, positive in compression): from '
+                f'{f.min_N:.1f} N at s = {f.s_mm_at_min:.3f} mm (t = {f.t_s_at_min:.3f} s) to '
+                f'{f.max_N:.1f} N at s = {f.s_mm_at_max:.3f} mm (t = {f.t_s_at_max:.3f} s), '
+                f'{f.samples} messages')
+    lines = [head]
+    d = f.deviation
+    if d is None or d.max_abs_error is None:
+        lines.append(f'    against the model: not compared ({f.not_compared})')
+    else:
+        lines.append(f'    against the model at the recorded s, s_dot and s_ddot: largest '
+                     f'|dF| {d.max_abs_error:.3e} N at t = {d.t_s:.3f} s ({d.samples} messages)')
+    if f.rated_force_N is not None:
+        levels = f.load_levels
+        above = ('' if levels is None else
+                 f": '{health.ACTUATOR_LOAD}' WARN (above it) {levels.warn_s:.3f} s")
+        lines.append(f'    rated force {f.rated_force_N:g} N{above}')
+    return lines
 
 
 def format_analysis(analysis: Analysis) -> str:
@@ -110,6 +134,8 @@ def format_analysis(analysis: Analysis) -> str:
                  f'{_fmt(a.d2_max_mm, ".2f")} mm, mu_H from {_fmt(a.mu_H_min_deg, ".1f")} to '
                  f'{_fmt(a.mu_H_max_deg, ".1f")} deg; criterion gamma_min = {gamma:g} deg '
                  f'(mu_H within [{gamma:g}, {180 - gamma:g}] deg at every sample): {verdict}')
+    if a.actuator_force is not None:
+        lines += _force_lines(a.actuator_force)
     if a.dyad_levels is None:
         lines.append(f"  diagnostics: no '{health.DYAD}' status recorded")
     else:
@@ -139,7 +165,7 @@ def run(args: argparse.Namespace) -> int:
     with progress(total, 'analyze', 'B', quiet=args.json) as bar:
         analysis = analyze(args.bag, choice.geometry, namespace=args.namespace,
                            geometry_source=choice.source, partial=args.partial,
-                           on_progress=bar.update)
+                           on_progress=bar.update, loads=choice.loads)
     if args.json:
         print(json.dumps(analysis.json_dict()))
     else:

@@ -30,6 +30,7 @@ from gear_kinematics.model.kinematics import (
     Solution,
     solve,
 )
+from gear_kinematics.model.loads import Loads, solve_loads
 from gear_kinematics.model.topology import JOINT_NAMES, MOBILE_JOINTS
 from gear_kinematics.offline.decode import IntArray, MM_PER_M
 from gear_kinematics.offline.ordering import Paired, Rows
@@ -42,6 +43,8 @@ from gear_kinematics.wire.si import joint_states_si, M_PER_MM
 PAIRINGS = tuple((p, a, b) for b in (False, True) for a in (False, True)
                  for p in ((False, True) if b else (False,)))
 _BLOCK = 1 << 16  # joints rows compared at a time (the pairings multiply the temporaries)
+# B's x and y in a joints row's per-joint vectors (MOBILE_JOINTS order).
+_B_COLUMNS = slice(2 * MOBILE_JOINTS.index('B'), 2 * MOBILE_JOINTS.index('B') + 2)
 
 
 class Maxima:
@@ -162,6 +165,65 @@ class Series:
                 not dead_centre and self.mu_within)
 
 
+class ForceRange:
+    """The smallest and largest recorded actuator force, each where it first occurs.
+
+    ``low`` and ``high`` are (F in N, s in mm, log time in ns), None before a finite F;
+    ``samples`` counts the finite ones.
+    """
+
+    def __init__(self) -> None:
+        self.samples = 0
+        self.low: tuple[float, float, int] | None = None
+        self.high: tuple[float, float, int] | None = None
+
+    def add(self, force_N: FloatArray, s_mm: FloatArray, log_time_ns: IntArray) -> None:
+        """Rows in order after every row added before."""
+        ok = np.flatnonzero(np.isfinite(force_N))
+        if not ok.size:
+            return
+        self.samples += int(ok.size)
+        f = force_N[ok]
+        i, j = ok[int(np.argmin(f))], ok[int(np.argmax(f))]
+        if self.low is None or force_N[i] < self.low[0]:
+            self.low = (float(force_N[i]), float(s_mm[i]), int(log_time_ns[i]))
+        if self.high is None or force_N[j] > self.high[0]:
+            self.high = (float(force_N[j]), float(s_mm[j]), int(log_time_ns[j]))
+
+
+def _model_force(geometry: Geometry, loads: Loads, s_mm: FloatArray, s_dot_mm_s: FloatArray,
+                 s_ddot_mm_s2: FloatArray) -> FloatArray:
+    """F (N) at stations that assemble; NaN where the model overflows (a dead centre)."""
+    out = np.full(s_mm.size, np.nan)
+    keep = np.arange(s_mm.size)
+    while keep.size:
+        try:
+            out[keep] = solve_loads(geometry, loads, s_mm[keep], s_dot_mm_s[keep],
+                                    s_ddot_mm_s2[keep]).actuator_force_N
+            break
+        except AssemblyError as exc:        # that station only: the others are solved
+            keep = np.delete(keep, exc.station)
+    return out
+
+
+def _s_ddot_m_s2(rows: Rows, a_m: FloatArray) -> FloatArray:
+    """s_ddot (m/s^2) of each joints row from B's recorded position, velocity, acceleration.
+
+    s = |B - A| with A fixed, so s_ddot = u . a_B + (|v_B|^2 - (u . v_B)^2) / s, with
+    u = (B - A) / s: the node's s_ddot, exactly as far as the recorded doubles carry it.
+    """
+    b = _B_COLUMNS
+    d = rows['xy'][:, b] - a_m
+    v, acc = rows['vxy'][:, b], rows['axy'][:, b]
+    s = np.hypot(d[:, 0], d[:, 1])
+    with np.errstate(invalid='ignore', divide='ignore'):
+        u = d / s[:, None]
+        along = np.sum(u * v, axis=1)
+        result: FloatArray = (np.sum(u * acc, axis=1)
+                              + (np.sum(v * v, axis=1) - along * along) / s)
+    return result
+
+
 def _low(current: float | None, value: float) -> float:
     return value if current is None else min(current, value)
 
@@ -196,13 +258,20 @@ class AnalysisGear(Paired):
     - joint_states: the state stations (s and s_dot of actuator_ab), each compared with the
       model at its own s and its actuator_ab with the latest length at or before it.
     - mechanism/joints: compared with the model at the stations of every pairing.
+    - With ``loads``: each joint_states' recorded F (effort of actuator_ab) against the
+      model at its s and s_dot and the s_ddot of its mechanism/joints partner (same stamp,
+      read with its motion), :attr:`force_deviation`; the range of the recorded F,
+      :attr:`forces`, with loads or without.
     """
 
-    _shared = ('geometry',)
+    _shared = ('geometry', 'loads')
 
-    def __init__(self, geometry: Geometry) -> None:
+    def __init__(self, geometry: Geometry, loads: Loads | None = None) -> None:
         super().__init__()
         self.geometry = geometry
+        self.loads = loads
+        self.forces = ForceRange()
+        self.force_deviation = Maxima((1,))
         self.by_lengths = Series()
         self.by_states = Series()
         self.states_with_s = False   # some joint_states has a finite actuator_ab position
@@ -232,7 +301,13 @@ class AnalysisGear(Paired):
                               np.nan)
         error[:, 0] = np.abs(s_m - paired)
         self.state_deviation.add(error, rows.log_time_ns)
-        return Rows(rows.log_time_ns, {'xy': _model_xy(ok, solution)})
+        kept = {'xy': _model_xy(ok, solution)}
+        effort = rows.columns.get('effort')
+        if effort is not None:
+            self.forces.add(effort[:, 0], s_m * MM_PER_M, rows.log_time_ns)
+            if self.loads is not None:  # for the joints partner, which gives s_ddot
+                kept.update(s_m=s_m, s_dot_m_s=rows['s_dot'][:, 0], effort_N=effort[:, 0])
+        return Rows(rows.log_time_ns, kept)
 
     def joints(self, rows: Rows, length: IntArray, state: IntArray, partner: IntArray
                ) -> None:
@@ -251,6 +326,29 @@ class AnalysisGear(Paired):
                         found, distance = by[key]
                         d[:] = np.where((found >= 0)[:, None], distance, d)
             self.joints_deviation.add(out, rows.log_time_ns[part])
+            self._forces(rows.take(part), partner[part])
+
+    def _forces(self, rows: Rows, partner: IntArray) -> None:
+        """The recorded F of each joints row's partner state against the model there."""
+        table, loads = self.recent_states, self.loads
+        if loads is None or table is None or 'effort_N' not in table.columns \
+                or 'axy' not in rows.columns:
+            return
+        g = self.geometry
+        found = partner >= 0
+        at = np.maximum(partner, 0)
+        s_mm = np.where(found, table['s_m'][at], np.nan) * MM_PER_M
+        s_dot = np.where(found, table['s_dot_m_s'][at], np.nan) * MM_PER_M
+        effort = np.where(found, table['effort_N'][at], np.nan)
+        s_ddot = _s_ddot_m_s2(rows, np.asarray(g.A_mm, dtype=float) * M_PER_MM) * MM_PER_M
+        valid = (np.isfinite(s_mm) & (s_mm > 0.0) & np.isfinite(s_dot) & np.isfinite(s_ddot)
+                 & np.isfinite(effort))
+        valid &= assembles(g, np.where(valid, s_mm, g.s0_mm))
+        error = np.full(len(rows), np.nan)
+        if np.any(valid):
+            model = _model_force(g, loads, s_mm[valid], s_dot[valid], s_ddot[valid])
+            error[valid] = np.abs(effort[valid] - model)
+        self.force_deviation.add(error[:, None], rows.log_time_ns)
 
     def pairing(self) -> int:
         """The index in :data:`PAIRINGS` of what the recording turned out to hold."""

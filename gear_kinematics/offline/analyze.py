@@ -23,8 +23,9 @@ import numpy as np
 from gear_kinematics.bag.reader import FileRead, READ_INDEXED, READ_STREAMING
 from gear_kinematics.errors import AnalysisError
 from gear_kinematics.model.geometry import Geometry
+from gear_kinematics.model.loads import Loads
 from gear_kinematics.model.topology import JOINT_NAMES, MOBILE_JOINTS
-from gear_kinematics.offline.accumulate import AnalysisGear, Maxima
+from gear_kinematics.offline.accumulate import AnalysisGear, Maxima, PAIRINGS
 from gear_kinematics.offline.recording import (
     DecodeStats,
     DEG_PER_RAD,
@@ -44,7 +45,7 @@ from gear_kinematics.ros import diagnostics as health
 from gear_kinematics.wire.si import NS_PER_S
 
 #: The statuses whose time at each level the analysis reports.
-STATUSES = (health.DYAD, health.INPUT, health.FAULT_INJECTION)
+STATUSES = (health.DYAD, health.INPUT, health.FAULT_INJECTION, health.ACTUATOR_LOAD)
 
 
 @dataclass(frozen=True)
@@ -84,6 +85,47 @@ class LevelTimes:
 
 
 @dataclass(frozen=True)
+class ActuatorForce:
+    """The recorded actuator force F (joint_states' effort at actuator_ab, N) and its check.
+
+    ``samples`` counts the messages with a finite F; ``min_N`` and ``max_N`` are where each
+    first occurs (its s and its time from the start of the recording), None without any.
+    ``deviation`` is the largest |recorded F - model F| at the recorded s and s_dot and the
+    s_ddot of the mechanism/joints message of the same stamp (None when not compared, and
+    ``not_compared`` says why); ``rated_force_N`` is the geometry's, and ``load_levels`` the
+    time of the Actuator load status at each level (WARN: above the rated force).
+    """
+
+    samples: int
+    min_N: float | None
+    s_mm_at_min: float | None
+    t_s_at_min: float | None
+    max_N: float | None
+    s_mm_at_max: float | None
+    t_s_at_max: float | None
+    deviation: Deviation | None
+    not_compared: str
+    rated_force_N: float | None
+    load_levels: LevelTimes | None
+
+    def json_dict(self) -> dict[str, Any]:
+        """``analyze --json``'s ``actuator_force_N``."""
+        d, levels = self.deviation, self.load_levels
+        return {
+            'samples': self.samples, 'min': self.min_N, 's_mm_at_min': self.s_mm_at_min,
+            't_s_at_min': self.t_s_at_min, 'max': self.max_N, 's_mm_at_max': self.s_mm_at_max,
+            't_s_at_max': self.t_s_at_max,
+            'max_abs_error_N': None if d is None else d.max_abs_error,
+            't_s': None if d is None else d.t_s,
+            'log_time_ns': None if d is None else d.log_time_ns,
+            'samples_compared': 0 if d is None else d.samples,
+            'not_compared': self.not_compared or None,
+            'rated_force_N': self.rated_force_N,
+            'load_warn_s': None if levels is None else levels.warn_s,
+        }
+
+
+@dataclass(frozen=True)
 class Analysis:
     """The offline check of one recording (:func:`analyze_recording`).
 
@@ -119,6 +161,7 @@ class Analysis:
     geometry_source: str = ''    # which geometry the model was evaluated with (for the report)
     fault_levels: LevelTimes | None = None   # 'Fault injection' (command mode): WARN = a fault
     missing_files: tuple[str, ...] = ()      # listed in metadata.yaml, not there (--partial)
+    actuator_force: ActuatorForce | None = None  # recorded efforts or a loads section
 
     @property
     def fault_active_s(self) -> float | None:
@@ -189,6 +232,8 @@ class Analysis:
             'namespace': self.namespace or '/',
             'geometry': self.geometry_source,
             **({'missing_files': list(self.missing_files)} if self.missing_files else {}),
+            **({'actuator_force_N': self.actuator_force.json_dict()}
+               if self.actuator_force is not None else {}),
         }
 
 
@@ -237,8 +282,41 @@ def _deviations(maxima: Maxima, row: int | None, names: Sequence[str], units: Se
     return out
 
 
+def _actuator_force(gear: AnalysisGear, loads: Loads | None, start_ns: int,
+                    levels: Callable[[str], LevelTimes | None]) -> ActuatorForce | None:
+    """The recorded F and its check; None with neither an effort recorded nor loads."""
+    forces = gear.forces
+    if loads is None and not forces.samples:
+        return None
+    deviation = None
+    if loads is None:
+        why = 'the geometry has no loads section'
+    elif not forces.samples:
+        why = 'no effort recorded at actuator_ab'
+    elif not gear.has_joints:
+        why = 'no mechanism/joints to take s_ddot from'
+    elif not PAIRINGS[gear.pairing()][0]:
+        why = 'joint_states and mechanism/joints do not pair by stamp'
+    else:
+        deviation = _deviations(gear.force_deviation, None, ['F'], ['N'], start_ns)['F']
+        why = '' if deviation.samples else 'no joint_states with a mechanism/joints partner'
+        deviation = deviation if deviation.samples else None
+
+    def at(found: tuple[float, float, int] | None) -> tuple[float | None, ...]:
+        if found is None:
+            return None, None, None
+        return found[0], found[1], (found[2] - start_ns) / NS_PER_S
+
+    low, high = at(forces.low), at(forces.high)
+    return ActuatorForce(forces.samples, low[0], low[1], low[2], high[0], high[1], high[2],
+                         deviation, why,
+                         None if loads is None else loads.actuator_rated_force_N,
+                         levels(health.ACTUATOR_LOAD))
+
+
 def _analysis(info: RecordingInfo | Recording, gear: AnalysisGear, geometry: Geometry,
-              levels: Callable[[str], LevelTimes | None]) -> Analysis:
+              levels: Callable[[str], LevelTimes | None],
+              loads: Loads | None = None) -> Analysis:
     """The figures of an analysed gear (see :func:`analyze_recording`)."""
     for series, present in ((gear.by_states, gear.states_with_s),
                             (gear.by_lengths, gear.has_lengths)):
@@ -275,10 +353,12 @@ def _analysis(info: RecordingInfo | Recording, gear: AnalysisGear, geometry: Geo
         d2_max_mm=dyad[0], d2_min_mm=dyad[1], mu_H_max_deg=dyad[2], mu_H_min_deg=dyad[3],
         gamma_min_deg=geometry.gamma_min_deg, criterion_met=dyad[4],
         dyad_levels=levels(health.DYAD), input_levels=levels(health.INPUT),
-        decoding=info.decoding, fault_levels=levels(health.FAULT_INJECTION))
+        decoding=info.decoding, fault_levels=levels(health.FAULT_INJECTION),
+        actuator_force=_actuator_force(gear, loads, start, levels))
 
 
-def analyze_recording(recording: Recording, geometry: Geometry) -> Analysis:
+def analyze_recording(recording: Recording, geometry: Geometry, loads: Loads | None = None
+                      ) -> Analysis:
     """Re-evaluate the model at the recorded actuator lengths and compare the outputs.
 
     - The stations are the ``actuator/length`` samples (s_dot = 0: positions, d2 and mu_H do
@@ -297,6 +377,12 @@ def analyze_recording(recording: Recording, geometry: Geometry) -> Analysis:
     - Time in each level of the 'Guiding dyad' and 'Actuator input' statuses, and the time
       with a fault injected (the 'Fault injection' status WARN, command mode): see
       :func:`level_times_s`.
+    - The actuator force F, when joint_states carry it (effort of actuator_ab: a node
+      with loads) or ``loads`` is given: its range over the recording and, with ``loads``,
+      its largest deviation from the model at each message's s and s_dot and the s_ddot
+      of its mechanism/joints (same stamp; read with ``motion``: s = |B - A| gives
+      s_ddot from B's recorded position, velocity and acceleration), and the time of the
+      'Actuator load' status in WARN.
 
     This takes a recording read whole into columns; :func:`analyze` reads and analyses a
     recording in one pass, in bounded memory, to the same figures.
@@ -307,7 +393,7 @@ def analyze_recording(recording: Recording, geometry: Geometry) -> Analysis:
         If the recording has neither ``actuator/length`` nor ``joint_states`` with an
         actuator_ab position.
     """
-    gear = AnalysisGear(geometry)
+    gear = AnalysisGear(geometry, loads)
     gear.whole = True
     lengths, states, joints = (None if s is None else s.rows() for s in (
         recording.lengths, recording.joint_states, recording.joints))
@@ -318,13 +404,16 @@ def analyze_recording(recording: Recording, geometry: Geometry) -> Analysis:
         samples = [d for d in recording.diagnostics if d.name == kind or d.name.endswith(suffix)]
         return level_times_s(samples, recording.end_time_ns) if samples else None
 
-    return _analysis(recording, gear, geometry, levels)
+    return _analysis(recording, gear, geometry, levels, loads)
 
 
 def analyze(path: str | os.PathLike[str], geometry: Geometry, *,
             namespace: str | None = None, geometry_source: str = '', partial: bool = False,
-            on_progress: OnProgress | None = None) -> Analysis:
+            on_progress: OnProgress | None = None, loads: Loads | None = None) -> Analysis:
     """Read the recording at ``path`` once and analyse it (see :func:`analyze_recording`).
+
+    With ``loads`` (the geometry's loads section) the motion of mechanism/joints is read
+    too, for the check of the recorded actuator force.
 
     ``namespace`` chooses the gear of a recording that holds several, ``partial`` reads the
     files present of a bag whose metadata.yaml lists missing ones, and ``on_progress``
@@ -332,20 +421,21 @@ def analyze(path: str | os.PathLike[str], geometry: Geometry, *,
     (:func:`gear_kinematics.offline.recording.read_gear`); ``geometry_source`` is the
     report's line saying which geometry ``geometry`` is.
     """
-    info, gear = read_gear(path, lambda: AnalysisGear(geometry), namespace=namespace,
-                           statuses=STATUSES, partial=partial, on_progress=on_progress)
+    info, gear = read_gear(path, lambda: AnalysisGear(geometry, loads), namespace=namespace,
+                           motion=loads is not None, statuses=STATUSES, partial=partial,
+                           on_progress=on_progress)
 
     def levels(kind: str) -> LevelTimes | None:
         found = info.statuses.of(kind)
         return None if found is None else _level_times(*found, info.end_time_ns)
 
-    analysis = _analysis(info, gear, geometry, levels)
+    analysis = _analysis(info, gear, geometry, levels, loads)
     return dataclasses.replace(analysis, namespace=info.namespace,
                                geometry_source=geometry_source, missing_files=info.missing_files)
 
 
 __all__ = [
-    'Analysis', 'AnalysisError', 'DecodeStats', 'Deviation', 'DiagnosticSample', 'LevelTimes',
-    'Recording', 'STATUSES', 'analyze', 'analyze_recording', 'level_times_s', 'read_mode',
-    'read_recording',
+    'ActuatorForce', 'Analysis', 'AnalysisError', 'DecodeStats', 'Deviation',
+    'DiagnosticSample', 'LevelTimes', 'Recording', 'STATUSES', 'analyze', 'analyze_recording',
+    'level_times_s', 'read_mode', 'read_recording',
 ]

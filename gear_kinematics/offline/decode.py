@@ -85,7 +85,9 @@ _STAMP = {'sec': Column(1, '<i4', 0), 'nanosec': Column(1, '<u4', 0)}
 COLUMNS: dict[str, dict[str, Column]] = {
     TOPIC_LENGTH: {'data': Column(1, '<f8', math.nan)},
     TOPIC_JOINT_STATES: {**_STAMP, 'position': Column(len(JOINT_NAMES), '<f8', math.nan),
-                         's_dot': Column(1, '<f8', math.nan)},
+                         's_dot': Column(1, '<f8', math.nan),
+                         # actuator_ab's effort: F (N) in a recording made with loads
+                         'effort': Column(1, '<f8', math.nan)},
     TOPIC_JOINTS: {**_STAMP, **{name: Column(2 * len(MOBILE_JOINTS), '<f8', math.nan)
                                 for name in _JOINT_VECTORS}},
 }
@@ -143,11 +145,14 @@ def _plan(topic: str, layout: CdrLayout, wanted: Columns) -> _Plan:
     elif topic == TOPIC_JOINT_STATES:
         stamp()
         position, velocity = f[('position',)], f[('velocity',)]
+        effort = f.get(('effort',)) if 'effort' in wanted[topic] else None
         for i, name in enumerate(layout.names('name')):
             if name in JOINT_NAMES and i < position[2]:
                 plan.append((('position', JOINT_NAMES.index(name)), position[0] + 8 * i, '<f8'))
             if name == _ACTUATOR and i < velocity[2]:
                 plan.append((('s_dot', 0), velocity[0] + 8 * i, '<f8'))
+            if name == _ACTUATOR and effort is not None and i < effort[2]:
+                plan.append((('effort', 0), effort[0] + 8 * i, '<f8'))
     elif topic == TOPIC_JOINTS:
         stamp()
         for i, name in enumerate(layout.names('joint_names')):
@@ -175,11 +180,14 @@ def _row_from_message(topic: str, msg: Any, wanted: Columns) -> dict[str, list[A
     row['nanosec'] = [int(msg.header.stamp.nanosec)]
     if topic == TOPIC_JOINT_STATES:
         position, velocity = list(msg.position), list(msg.velocity)
+        effort = list(msg.effort) if 'effort' in row else []
         for i, name in enumerate(msg.name):
             if name in JOINT_NAMES and i < len(position):
                 row['position'][JOINT_NAMES.index(name)] = float(position[i])
             if name == _ACTUATOR and i < len(velocity):
                 row['s_dot'][0] = float(velocity[i])
+            if name == _ACTUATOR and i < len(effort):
+                row['effort'][0] = float(effort[i])
         return row
     point = msg.points[0] if msg.points else None
     for i, name in enumerate(msg.joint_names):

@@ -15,8 +15,14 @@ import os
 
 from gear_kinematics.bag.provenance import read_provenance, sha256_hex
 from gear_kinematics.errors import ConfigError
-from gear_kinematics.model.config import config_from_text, default_config_path, load_geometry
+from gear_kinematics.model.config import (
+    config_from_text,
+    default_config_path,
+    load_config,
+    load_geometry,
+)
 from gear_kinematics.model.geometry import Geometry
+from gear_kinematics.model.loads import Loads
 
 ATTACHED = 'attached'
 CONFIG = 'config'
@@ -38,12 +44,15 @@ class GeometryChoice:
         ``--config <file>`` or ``the packaged <file> (no geometry attached to <bag>)``.
     sha256 : str
         The sha256 of the geometry file's bytes.
+    loads : Loads or None
+        The file's ``loads`` section (None without one).
     """
 
     geometry: Geometry
     kind: str
     source: str
     sha256: str
+    loads: Loads | None = None
 
 
 def _file_sha256(path: str | os.PathLike[str]) -> str:
@@ -74,24 +83,25 @@ def choose_geometry(recording: str | os.PathLike[str] | None,
         If ``recording`` is no readable recording.
     """
     if config is not None:
-        return GeometryChoice(load_geometry(config), CONFIG, f'--config {config}',
-                              _file_sha256(config))
+        chosen = load_config(config)
+        return GeometryChoice(chosen.geometry, CONFIG, f'--config {config}',
+                              _file_sha256(config), chosen.loads)
     if recording is not None:
         provenance = read_provenance(recording)
         data = provenance.geometry_yaml
         if data is not None:
             where = f'the geometry attached to {recording} ({provenance.geometry_source})'
             try:
-                geometry = config_from_text(data.decode('utf-8')).geometry
+                attached = config_from_text(data.decode('utf-8'))
             except (UnicodeDecodeError, AttributeError, TypeError) as exc:
                 raise ConfigError(f'{where} is not a geometry file: {type(exc).__name__}; '
                                   'pass --config') from None
             except ConfigError as exc:
                 raise ConfigError(f'{where}: {exc}; pass --config') from None
             digest = sha256_hex(data)
-            return GeometryChoice(geometry, ATTACHED,
+            return GeometryChoice(attached.geometry, ATTACHED,
                                   f'{provenance.geometry_source} attached to {recording} '
-                                  f'(sha256 {digest[:12]}...)', digest)
+                                  f'(sha256 {digest[:12]}...)', digest, attached.loads)
     packaged = default_config_path()
     why = f' (no geometry attached to {recording})' if recording is not None else ''
     return GeometryChoice(load_geometry(None), PACKAGED, f'the packaged {packaged.name}{why}',

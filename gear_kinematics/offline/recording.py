@@ -427,8 +427,9 @@ class TopicSeries:
     ``columns`` maps a column name to an array with one row per message: for
     ``actuator/length`` ``data`` (N, 1) in m; for ``joint_states`` ``sec``, ``nanosec``
     (header stamp), ``position`` (N, 7) in :data:`~gear_kinematics.model.topology.JOINT_NAMES`
-    order (NaN where a message lacks a joint) and ``s_dot`` (N, 1), the velocity of
-    actuator_ab in m/s; for ``mechanism/joints`` ``sec``, ``nanosec`` and ``xy``, ``vxy``,
+    order (NaN where a message lacks a joint), ``s_dot`` (N, 1), the velocity of
+    actuator_ab in m/s, and ``effort`` (N, 1), its effort, F in N (NaN where the message has
+    none: a node without loads); for ``mechanism/joints`` ``sec``, ``nanosec`` and ``xy``, ``vxy``,
     ``axy`` (N, 18): the position (m), linear velocity (m/s) and linear acceleration (m/s^2),
     x then y, of each joint of :data:`~gear_kinematics.model.topology.MOBILE_JOINTS`
     (``vxy`` and ``axy`` only when read with ``motion``).

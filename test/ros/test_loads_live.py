@@ -14,10 +14,14 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 import contextlib
+import json
 import math
 from pathlib import Path
 import signal
+import subprocess
+import sys
 import threading
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
@@ -26,15 +30,18 @@ import numpy as np
 import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from ros_harness import node_process, probe, REPO, START_S, statuses
+from ros_harness import node_process, probe, RELIABLE_INPUT, REPO, START_S, statuses
 from rosbags_messages import golden_cdr, joint_state_msg
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
 from test_foxglove import js_client
 
 import gear_kinematics as gk
 from gear_kinematics.model.kinematics import solve_scalar
 from gear_kinematics.model.loads import load_constants, loads_scalar, solve_loads
 from gear_kinematics.model.topology import FIXED_JOINTS
+from gear_kinematics.offline.analyze import analyze, analyze_recording
+from gear_kinematics.offline.recording import read_recording
 from gear_kinematics.presentation import (
     ACTUATOR_FORCE_COLOR,
     FORCE_ARROW_LENGTH_M,
@@ -90,7 +97,9 @@ def test_generate_mode_forces_are_the_models_in_the_stroke_and_the_hold(tmp_path
     WrenchStamped of the same stamp on mechanism/reaction_A, _C and _G carry R_A, R_C and
     R_G (torque and z zero, frame gear_base). Everything published is recorded, byte for
     byte, under geometry_msgs/msg/WrenchStamped, and the Actuator load status reports a
-    recent F against the rated 20000 N, OK.
+    recent F against the rated 20000 N, OK. ``gear-kinematics analyze --json`` of the
+    recording (its attached geometry, with the loads) gives the recorded F's range and
+    every effort equal to the model at the recorded s, s_dot and s_ddot.
     """
     bag = tmp_path / 'bag'
     # Looping, so that a probe matched late still sees a hold (at s0 or at the stroke end).
@@ -168,13 +177,23 @@ def test_generate_mode_forces_are_the_models_in_the_stroke_and_the_hold(tmp_path
     force = float(values['force_N'])
     assert min(model.actuator_force_N) - 1.0 <= force <= max(model.actuator_force_N) + 1.0
 
+    out = subprocess.run([sys.executable, '-m', 'gear_kinematics.cli', 'analyze', str(bag),
+                          '--json'], capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)['actuator_force_N']
+    efforts = [deserialize_message(d, JointState).effort[0] for d in recorded['/joint_states']]
+    assert report['samples'] == report['samples_compared'] == len(efforts)
+    assert (report['min'], report['max']) == (min(efforts), max(efforts))
+    assert report['max_abs_error_N'] <= REL * scale['F'], report
+    assert report['rated_force_N'] == 20000.0 and report['load_warn_s'] == 0.0
+
 
 def test_without_loads_effort_is_empty_byte_for_byte_and_no_reaction_topic(tmp_path):
     """The packaged Table 2 file (no loads): joint_states as before, nothing of the loads.
 
     Each joint_states payload is, byte for byte, rosbags' message of its values with an empty
-    effort (padded as DDS pads it); the graph and the recording hold no reaction topic, and
-    /diagnostics no Actuator load status.
+    effort (padded as DDS pads it); the graph and the recording hold no reaction topic,
+    /diagnostics no Actuator load status, and analyze's report no actuator force.
     """
     bag = tmp_path / 'bag'
     params = {'rate_hz': 100.0, 'hold_s': 0.2, 'record_path': str(bag),
@@ -196,6 +215,55 @@ def test_without_loads_effort_is_empty_byte_for_byte_and_no_reaction_topic(tmp_p
     recorded, _ = _recorded(bag)
     assert '/joint_states' in recorded and not set(recorded) & set(REACTIONS.values())
     assert all(ACTUATOR_LOAD not in statuses(a) for _, a in arrays)
+    analysis = analyze(bag, GEOMETRY)   # nothing of the loads in its report either
+    assert analysis.actuator_force is None and 'actuator_force_N' not in analysis.json_dict()
+
+
+def test_subscribe_mode_forces_take_the_estimators_rates_and_analyze_checks_them(tmp_path):
+    """Subscribe mode, an accelerating input: F carries the estimator's s_ddot, checked offline.
+
+    The probe publishes s = 460 mm + 20 mm/s^2 t^2 for 1.5 s, about every 2 ms; the node's
+    s_dot and s_ddot are its rate estimator's. The recorded efforts differ from the model at s
+    and s_dot alone (s_ddot = 0) by the inertial term, hundreds of N, and equal the model at the
+    recorded rates (s_ddot from the recorded acceleration of B): analyze, streaming and on
+    the whole recording read at once, finds them equal to rounding, every message compared.
+    """
+    bag = tmp_path / 'bag'
+    params = {'config': str(LOADS_FILE), 'mode': 'subscribe', 'record_path': str(bag),
+              'console_status': False, **RELIABLE_INPUT}
+    with probe() as p, node_process(tmp_path, params) as node:
+        js = p.subscribe(JointState, 'joint_states')
+        pub = p.node.create_publisher(Float64, 'actuator/length',
+                                      QoSProfile(depth=1000,
+                                                 reliability=ReliabilityPolicy.RELIABLE))
+        assert p.spin_until(lambda: pub.get_subscription_count() > 0, START_S), node.output()
+        start, last = time.monotonic(), 0.0
+        while (elapsed := time.monotonic() - start) < 1.5:
+            last = 0.46 + 0.02 * elapsed * elapsed
+            pub.publish(Float64(data=last))
+            p.spin_for(0.002)
+        # The newest sample is always solved: its joint_states ends the input.
+        assert p.spin_until(lambda: any(m.position[0] == last for _, m in js), START_S), \
+            node.output()
+        code, _ = node.stop(signal.SIGINT)
+    assert code == 0, node.output()
+
+    recording = read_recording(bag, motion=True)
+    states = recording.joint_states.columns
+    s_mm, s_dot = states['position'][:, 0] * 1e3, states['s_dot'][:, 0] * 1e3
+    effort = states['effort'][:, 0]
+    without_s_ddot = solve_loads(GEOMETRY, LOADS, s_mm, s_dot, 0.0).actuator_force_N
+    assert np.max(np.abs(effort - without_s_ddot)) > 100.0     # the estimator's s_ddot is in F
+    streamed = analyze(bag, GEOMETRY, loads=LOADS).actuator_force
+    whole = analyze_recording(recording, GEOMETRY, LOADS).actuator_force
+    assert streamed == whole
+    assert streamed.samples == streamed.deviation.samples == recording.joint_states.size > 100
+    assert streamed.deviation.max_abs_error <= REL * _peak(effort)
+    assert (streamed.min_N, streamed.max_N) == (float(np.min(effort)), float(np.max(effort)))
+    # Without the loads, the range alone: the model is not asked.
+    unloaded = analyze(bag, GEOMETRY).actuator_force
+    assert unloaded.deviation is None and unloaded.max_N == streamed.max_N
+    assert unloaded.not_compared == 'the geometry has no loads section'
 
 
 def _rated_config(tmp_path: Path, rated_N: float) -> Path:
@@ -210,7 +278,7 @@ def _rated_config(tmp_path: Path, rated_N: float) -> Path:
 def test_actuator_load_warns_above_the_rated_force(tmp_path):
     """A rated force below F at wheel-down: Actuator load WARN in the hold, naming both.
 
-    Static F at s0 is about 9.4 kN (docs/loads.md); rated 5000 N: WARN, ``force_N`` the
+    Static F at s0 is 9770.7 N (9443.3 N at the stroke rate); rated 5000 N: WARN, ``force_N`` the
     static F, ``rated_force_N`` 5000.
     """
     config = _rated_config(tmp_path, 5000.0)
