@@ -116,6 +116,8 @@ def _first_position(data: bytes) -> float:
 
 
 RELAYS = {'relay': 'relay.py', 'raw relay': 'raw_relay.py'}
+#: Parameters every node target gets besides the bench's own (--config sets its geometry).
+NODE_PARAMS: list[str] = []
 
 
 def _start(target: str, ns: str, record_dir: str | None, split_s: float
@@ -129,7 +131,7 @@ def _start(target: str, ns: str, record_dir: str | None, split_s: float
     cmd += ['--ros-args', '-r', f'__ns:={ns}', '-r', f'/diagnostics:={ns}/diagnostics',
             '--log-level', 'warn']
     if not relay:
-        cmd += ['-p', 'mode:=subscribe', '-p', 'input_timeout_s:=5.0']
+        cmd += ['-p', 'mode:=subscribe', '-p', 'input_timeout_s:=5.0', *NODE_PARAMS]
         if record_dir:
             cmd += ['-p', f'record_path:={record_dir}', '-p', f'max_bag_duration_s:={split_s}']
     # The relays print their callback path at exit; the node reports its own in /diagnostics.
@@ -441,9 +443,13 @@ def main() -> int:
                         help="step the rate up and report each target's capacity")
     parser.add_argument('--max-rate', type=float, default=64000.0,
                         help='--capacity: highest rate to try, Hz')
+    parser.add_argument('--config', default=None,
+                        help="the node's geometry file, e.g. msg_configs/landing_gear_loads.yaml")
     parser.add_argument('--hot', type=int, metavar='CALLS', default=0,
                         help="call the node's take_inputs CALLS times in process instead")
     args = parser.parse_args()
+    if args.config:
+        NODE_PARAMS.extend(['-p', f'config:={Path(args.config).resolve()}'])
     print(calibration_line(), flush=True)
     os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 101)))
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
