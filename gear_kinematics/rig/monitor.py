@@ -34,6 +34,41 @@ class Decoded(NamedTuple):
     msg: Any
 
 
+class SpinThread:
+    """One node's callbacks run by an executor in a thread of its own, until :meth:`stop`.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The node to spin (its context must be initialised).
+    name : str
+        The thread's name.
+    """
+
+    def __init__(self, node: Any, name: str) -> None:
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._executor = SingleThreadedExecutor(context=node.context)
+        self._executor.add_node(node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name=name, daemon=True)
+
+    def start(self) -> None:
+        """Start spinning."""
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            self._executor.spin_once(timeout_sec=0.05)
+
+    def stop(self) -> None:
+        """Stop spinning and shut the executor down (waits for a callback in progress)."""
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join()
+        self._executor.shutdown()
+
+
 class Monitor:
     """Raw, middleware-stamped subscriptions on the rig's node, spun in their own thread.
 
@@ -45,7 +80,6 @@ class Monitor:
 
     def __init__(self, node: Any) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
         from std_msgs.msg import String
@@ -69,10 +103,7 @@ class Monitor:
             node.create_subscription(msg_type, topic, self._appender(self.streams[topic]),
                                      qos[topic], raw=True)
             for topic, msg_type in self.types.items()]
-        self._executor = SingleThreadedExecutor(context=node.context)
-        self._executor.add_node(node)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, name='rig_monitor', daemon=True)
+        self._spinner = SpinThread(node, 'rig_monitor')
 
     @staticmethod
     def _appender(bucket: list[Received]) -> Any:
@@ -83,18 +114,11 @@ class Monitor:
 
     def start(self) -> None:
         """Spin the subscriptions in the monitor's thread."""
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while not self._stop.is_set():
-            self._executor.spin_once(timeout_sec=0.05)
+        self._spinner.start()
 
     def stop(self) -> None:
         """Stop spinning; what was received stays in :attr:`streams`."""
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join()
-        self._executor.shutdown()
+        self._spinner.stop()
 
     def matched(self) -> bool:
         """True once every subscription has matched the node's publisher."""

@@ -38,6 +38,7 @@ from typing import Any
 
 from gear_kinematics.model.config import default_config_path, load_geometry
 from gear_kinematics.model.geometry import Geometry
+from gear_kinematics.rig.monitor import SpinThread
 from gear_kinematics.rig.progress import Progress
 from gear_kinematics.rig.scenario import LEVELS, Scalar, Scenario, Step, SUBSCRIBE
 from gear_kinematics.rig.scenario_verdicts import judge, Observed, ScenarioResult, Verdict
@@ -265,7 +266,6 @@ class Watch:
 
     def __init__(self, node: Any, wanted: set[str]) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Bool, String
@@ -290,10 +290,7 @@ class Watch:
                                             self._appender(self.streams[topic]),
                                             every[topic][1], raw=True)
             for topic in chosen}
-        self._executor = SingleThreadedExecutor(context=node.context)
-        self._executor.add_node(node)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, name='rig_watch', daemon=True)
+        self._spinner = SpinThread(node, 'rig_watch')
 
     @staticmethod
     def _appender(bucket: list[tuple[int, bytes]]) -> Any:
@@ -303,18 +300,11 @@ class Watch:
 
     def start(self) -> None:
         """Spin in the watch's thread."""
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while not self._stop.is_set():
-            self._executor.spin_once(timeout_sec=0.05)
+        self._spinner.start()
 
     def stop(self) -> None:
         """Stop spinning; what was received stays in :attr:`streams`."""
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join()
-        self._executor.shutdown()
+        self._spinner.stop()
 
     def unmatched(self) -> list[str]:
         """The topics no publisher of the node has matched yet."""
