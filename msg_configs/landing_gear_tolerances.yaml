@@ -1,4 +1,4 @@
-# Table 2 (as landing_gear.yaml) with manufacturing tolerances (issue 13); lengths in mm,
+# Table 2 (as landing_gear.yaml) with manufacturing tolerances; lengths in mm,
 # angles in degrees, times in s. A tolerance t is k_sigma standard deviations of a normal
 # deviation (distribution: normal) or the half-width of a uniform one (distribution: uniform);
 # a parameter left out does not vary.

@@ -1,4 +1,4 @@
-"""`gear-kinematics sensitivity`, `tolerance` and `dyad --tolerance` (issue 13).
+"""`gear-kinematics sensitivity`, `tolerance` and `dyad --tolerance`.
 
 ``sensitivity`` prints the exact first-order derivatives of the dyad's quantities with respect
 to every geometry parameter (:mod:`gear_kinematics.model.sensitivity`); ``tolerance`` runs

@@ -40,7 +40,7 @@ from gear_kinematics.model.topology import BLOCK_JOINTS, DYAD_JOINT, STORAGE_ORD
 
 FloatArray = npt.NDArray[np.float64]
 
-#: The parameters of a geometry that manufacturing moves, in mm and degrees (issue 13).
+#: The parameters of a geometry that manufacturing moves, in mm and degrees.
 PARAMETERS = (
     'A_x_mm', 'A_y_mm', 'C_x_mm', 'C_y_mm', 'G_x_mm', 'G_y_mm',
     'BC_mm', 'CD_mm', 'CI_mm', 'JE_mm', 'EF_mm', 'GH_mm', 'HI_mm', 'KL_mm',

@@ -1,4 +1,4 @@
-"""Monte Carlo tolerance analysis of the linkage, and dyad sizing for a yield (issue 13).
+"""Monte Carlo tolerance analysis of the linkage, and dyad sizing for a yield.
 
 N geometries are sampled from the ``tolerances`` section of the geometry file; each is
 solved over its own stroke (from its own s0, for stroke_time_s at the rate) by the one

@@ -1,4 +1,4 @@
-"""`gear-kinematics sensitivity`, `tolerance` and `dyad --tolerance` at their edges (issue 13).
+"""`gear-kinematics sensitivity`, `tolerance` and `dyad --tolerance` at their edges.
 
 The installed console script is run as a user runs it; its JSON is read back and compared
 with the library, and every bad input gives one line ``gear-kinematics: error: ...`` and
@@ -41,7 +41,7 @@ TABLE2 = gk.load_geometry()
 TOLERANCES_FILE = default_config_path('landing_gear_tolerances.yaml')
 TOLERANCES_MAPPING: dict[str, Any] = yaml.safe_load(TOLERANCES_FILE.read_text())
 
-# The keys of `tolerance --json`, as the issue lists them.
+# The keys of `tolerance --json`, as documented.
 ISSUE_KEYS = ['samples', 'seed', 'assembly_failure_fraction', 'dead_centre_fraction',
               'criterion_violation_fraction', 'violation_time_s', 'stretch_margin_mm',
               'fold_margin_mm', 'mu_H_max_deg', 'mu_H_min_deg', 'H_x_mm_at_up',
@@ -330,7 +330,7 @@ def test_tolerance_reports_the_peak_force_with_loads_only() -> None:
     """The packaged loads-and-tolerances file adds the peak's row, worst case and shares.
 
     Its JSON has LOADS_JSON_KEYS and the library's numbers; the plain tolerances file keeps
-    the issue's keys and never mentions the actuator.
+    its documented keys and never mentions the actuator.
     """
     args = ('tolerance', '--samples', '400', '--stations', '40', '--seed', '3')
     result = run(*args, '--config', str(LOADS_TOLERANCES_FILE), '--json')

@@ -1,4 +1,4 @@
-"""Exact sensitivities (issue 13) against central differences of the independent Newton solver.
+"""Exact sensitivities against central differences of the independent Newton solver.
 
 The reference is :mod:`test_independent_solver`: the linkage written as 18 polynomial
 constraints (Table 2's distances and fixed angles, none of the paper's equations), solved by
@@ -37,7 +37,7 @@ from gear_kinematics.model.sensitivity import (
 from gear_kinematics.model.topology import STORAGE_ORDER
 
 EPS = {'mm': 2e-3, 'deg': 2e-4}   # Richardson from eps and 2 eps; rounding ~1e-13 mm / eps
-REL = 1e-6                        # the issue's agreement
+REL = 1e-6                        # the required agreement
 TINY = 1e-4                       # below this fraction of a quantity's largest derivative
 
 
@@ -112,7 +112,7 @@ def newton_derivatives(case: str) -> tuple[dict[str, np.ndarray],
 
 @pytest.mark.parametrize('case', list(CASES))
 def test_derivatives_match_newton_central_differences(case: str) -> None:
-    """Issue 13: every dQ/dP equals the Newton solver's central difference to 1e-6 relative.
+    """Every dQ/dP equals the Newton solver's central difference to 1e-6 relative.
 
     Stations: wheel-down (t = 0), the exact minimum of d2 (Section 3.4) and mid-stroke.
     """

@@ -105,7 +105,7 @@ def test_plot_dyad_domain_still_works(tmp_path: Path) -> None:
 
 
 def test_core_and_cli_do_not_import_matplotlib() -> None:
-    """Layering (STYLE.md): matplotlib is imported only when a figure is drawn."""
+    """Layering: matplotlib is imported only when a figure is drawn."""
     code = ('import sys, gear_kinematics.cli.main, gear_kinematics.offline.compare, '
             'gear_kinematics.offline.figures, gear_kinematics.offline.analyze; '
             'gear_kinematics.cli.main.build_parser(); '
