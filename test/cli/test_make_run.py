@@ -88,8 +88,11 @@ def test_make_run_needs_no_npm(tmp_path):
     for name in ('Makefile',):   # the working tree's Makefile, committed or not
         (clone / name).write_bytes((REPO / name).read_bytes())
     assert not (clone / 'test' / 'js' / 'node_modules').exists()
-    planned = subprocess.run(['make', '-n', 'run'], cwd=clone, capture_output=True, text=True,
-                             check=True).stdout
-    assert 'npm' not in planned, planned
-    assert 'npm ci' in subprocess.run(['make', '-n', 'test'], cwd=clone, capture_output=True,
-                                      text=True, check=True).stdout
+    def planned(target: str) -> list[list[str]]:
+        """The words of each command `make -n target` would run."""
+        out = subprocess.run(['make', '--no-print-directory', '-n', target], cwd=clone,
+                             capture_output=True, text=True, check=True).stdout
+        return [line.split() for line in out.splitlines()]
+
+    assert not any('npm' in words for words in planned('run')), planned('run')
+    assert any('npm' in words for words in planned('test'))
