@@ -30,7 +30,6 @@ import os
 from pathlib import Path
 import shutil
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -53,17 +52,6 @@ RELIABLE = {'depth': 1000, 'reliability': 'reliable'}
 QOS = {'joint_states': RELIABLE, 'mechanism/joints': RELIABLE,
        'gear/position': {'depth': 1, 'durability': 'transient_local'}}
 PER_TICK = ('actuator/length', 'joint_states', 'mechanism/joints')
-
-# The analysis in a fresh process that reports its own image's peak RSS (VmHWM): a child's
-# ru_maxrss would include the RSS of the fork of this process before its exec.
-_MEASURED = ('import sys\n'
-             'from gear_kinematics.cli.main import main\n'
-             'code = main(sys.argv[1:])\n'
-             'with open("/proc/self/status") as status:\n'
-             '    peak = [line for line in status if line.startswith("VmHWM")]\n'
-             'sys.stderr.write("\\n" + peak[0])\n'
-             'sys.exit(code)\n')
-
 
 def _messages(p: mix.Payloads, g: gk.Geometry, n_ticks: int
               ) -> Iterator[tuple[str, int, bytes]]:
@@ -128,18 +116,6 @@ def write_soak(directory: Path, hours: int) -> dict[str, Any]:
             'bytes': sum(f.stat().st_size for f in files)}
 
 
-def analyze_once(path: Path) -> tuple[float, int, dict[str, Any]]:
-    """Wall time and peak RSS (KiB) of one ``analyze --json`` in a fresh process; its JSON."""
-    command = [sys.executable, '-c', _MEASURED, 'analyze', str(path), '--json']
-    started = time.perf_counter()
-    done = subprocess.run(command, capture_output=True, text=True, check=False)
-    wall = time.perf_counter() - started
-    if done.returncode != 0:
-        raise SystemExit(f'analyze failed ({done.returncode}): {done.stderr.strip()}')
-    peak_kb = int(done.stderr.rsplit('VmHWM:', 1)[1].split()[0])
-    return wall, peak_kb, json.loads(done.stdout)
-
-
 def _bag(root: Path, hours: int) -> tuple[Path, dict[str, Any] | None]:
     """The bag of ``hours`` under ``root``, written unless a finished one is there."""
     directory = root / f'soak_{hours}h'
@@ -164,7 +140,7 @@ def run(hours: list[int], keep: str | None, repeat: int) -> None:
         rows = []
         for h in hours:
             directory, info = _bag(root, h)
-            runs = [analyze_once(directory) for _ in range(repeat)]
+            runs = [mix.analyze_once(directory) for _ in range(repeat)]
             walls = [r[0] for r in runs]
             wall = statistics.median(walls)
             peak_kb = max(r[1] for r in runs)
