@@ -20,7 +20,7 @@ duration or size), each of which describes itself alone. What makes
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 import contextlib
 import os
 from pathlib import Path
@@ -395,6 +395,18 @@ def split_index(file_name: str, name: str) -> int | None:
     if not (digits.isascii() and digits.isdigit()) or str(int(digits)) != digits:
         return None
     return int(digits)
+
+
+def split_order(paths: Iterable[Path], name: str) -> list[Path]:
+    """``paths`` in split order: ``<name>_<n>.mcap`` by n, then files not so named, by name.
+
+    The order rosbag2 wrote a split bag's files in (:func:`split_index`), which sorting the
+    names is not: ``<name>_10.mcap`` would come before ``<name>_2.mcap``.
+    """
+    def key(path: Path) -> tuple[bool, int, str]:
+        index = split_index(path.name, name)
+        return (index is None, index or 0, path.name)
+    return sorted(paths, key=key)
 
 
 class BagInfo(NamedTuple):

@@ -32,7 +32,13 @@ from mcap.stream_reader import CRCValidationError, get_chunk_data_stream, Stream
 import numpy as np
 import numpy.typing as npt
 
-from gear_kinematics.bag.metadata import METADATA_FILE, read_bag_info, STORAGE_IDENTIFIER
+from gear_kinematics.bag.metadata import (
+    bag_name,
+    METADATA_FILE,
+    read_bag_info,
+    split_order,
+    STORAGE_IDENTIFIER,
+)
 from gear_kinematics.errors import BagError, CorruptRecordError, one_line
 
 READ_INDEXED = 'indexed'
@@ -63,7 +69,8 @@ def bag_files(path: str | os.PathLike[str], *, directory: bool = False,
     ----------
     path : path
         A rosbag2 directory (its ``metadata.yaml`` names the files; without a readable one,
-        every ``*.mcap`` in it, sorted), the ``metadata.yaml`` of one, or an ``.mcap`` file.
+        every ``*.mcap`` in it, in split order: :func:`~gear_kinematics.bag.metadata.split_order`),
+        the ``metadata.yaml`` of one, or an ``.mcap`` file.
     directory : bool
         Accept a bag directory only (``recover`` rewrites the directory's metadata, so a
         file it lists that is not there is left out).
@@ -116,7 +123,8 @@ def _directory_files(source: Path, partial: bool) -> list[Path]:
         raise BagError(f'{source}: {METADATA_FILE} lists {gone}, which is missing (--partial '
                        'reads the files present)')
     if not files:
-        files = sorted(p for p in source.glob('*.mcap') if p.is_file())
+        files = split_order((p for p in source.glob('*.mcap') if p.is_file()),
+                            bag_name(source))
     if not files:
         db3 = (' (sqlite3 bags are not supported: record with --storage mcap)'
                if any(source.glob('*.db3')) else '')

@@ -224,8 +224,7 @@ def _recording_files(root: Path) -> list[Path]:
     last = max(i for i in indexes if i is not None)
     later = [p for p in root.glob('*.mcap') if p.is_file() and p not in paths
              and (meta.split_index(p.name, name) or -1) > last]
-    # In split order (a bag without metadata.yaml is globbed by name: 10 before 2).
-    return sorted([*paths, *later], key=lambda p: meta.split_index(p.name, name) or 0)
+    return meta.split_order([*paths, *later], name)
 
 
 def _bag_metadata(files: list[BagFile], topics: list[BagTopic],

@@ -3,7 +3,8 @@
 Files are written by mcap's own Writer; what the walker finds is compared with mcap's own
 readers (the indexed ``make_reader`` and the ``StreamReader``). The walker's own parts are
 where a torn file stops being whole and what a chunk that fails its CRC ends; those are
-checked against offsets taken from the file's summary.
+checked against offsets taken from the file's summary. A split bag is written by the
+project's Recorder.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 import pytest
+from std_msgs.msg import Float64
 import yaml
 
 from gear_kinematics.bag.reader import (
@@ -29,7 +31,9 @@ from gear_kinematics.bag.reader import (
     RecordSink,
     stream_records,
 )
+from gear_kinematics.bag.writer import Recorder, TopicSpec
 from gear_kinematics.errors import BagError
+from gear_kinematics.wire.msgdefs import FLOAT64
 
 T0_NS = 1_760_000_000_000_000_000
 
@@ -269,6 +273,27 @@ def test_resolver_honours_metadata_yaml(tmp_path: Path) -> None:
     (bag / 'metadata.yaml').unlink()
     assert bag_files(bag) == [bag / 'bag_0.mcap', bag / 'bag_1.mcap', bag / 'stray.mcap']
     assert bag_files(bag / 'stray.mcap') == [bag / 'stray.mcap']
+
+
+def test_without_metadata_yaml_a_split_bag_is_read_in_split_order(tmp_path: Path) -> None:
+    """Twelve files rec_0 .. rec_11 and no metadata.yaml: rec_2 before rec_10, by index.
+
+    A file not named ``rec_<n>.mcap`` comes after them. Read in that order, the messages are
+    in log-time order across the files, and each file holds its own five ticks.
+    """
+    bag = tmp_path / 'rec'
+    with Recorder(bag, topics=[TopicSpec('actuator/length', FLOAT64)],
+                  max_bag_duration_s=0.45) as recorder:
+        for k in range(60):  # 100 ms apart: five ticks per file
+            recorder.write('actuator/length', Float64(data=float(k)), T0_NS + k * 100_000_000)
+    assert recorder.error is None and recorder.stats.files == 12
+    (bag / 'metadata.yaml').unlink()
+    write_mcap(bag / 'notes.mcap', count=1)
+    files = bag_files(bag)
+    assert [f.name for f in files] == [f'rec_{n}.mcap' for n in range(12)] + ['notes.mcap']
+    per_file = [[m.log_time for m in read_file(f, Collect)[1].messages_] for f in files[:12]]
+    assert per_file == [[T0_NS + k * 100_000_000 for k in range(5 * n, 5 * n + 5)]
+                        for n in range(12)]
 
 
 def test_a_listed_file_that_is_missing(tmp_path: Path) -> None:

@@ -240,3 +240,21 @@ def test_recover_of_a_complete_split_bag_changes_only_metadata_yaml(tmp_path: Pa
     assert {p.name: p.read_bytes() for p in bag.iterdir() if p.suffix == '.mcap'} == {
         name: data for name, data in before.items() if name.endswith('.mcap')}
     assert _bag_info(bag) == written
+
+
+def test_recover_without_metadata_yaml_lists_twelve_files_in_split_order(tmp_path: Path) -> None:
+    """metadata.yaml gone from twelve files: recover lists them by index, bag_2 before bag_10.
+
+    rosbags then reads the bag back gapless in that order.
+    """
+    bag = tmp_path / 'bag'
+    split_bag(bag, files=12)
+    (bag / 'metadata.yaml').unlink()
+    recovery = recover(bag)
+    names = [f'bag_{n}.mcap' for n in range(12)]
+    assert [f.path.name for f in recovery.files] == names
+    assert _bag_info(bag)['relative_file_paths'] == names
+    with AnyReader([bag]) as reader:
+        ticks = [reader.deserialize(raw, c.msgtype).data for c, _, raw in reader.messages()
+                 if c.topic == 'actuator/length']
+    assert ticks == [float(k) for k in range(600)]
