@@ -47,11 +47,16 @@ def _excluded_note(name: str, item: QuantityComparison, offset: int) -> str:
     return text + (f' ({"; ".join(parts)})' if parts else '')
 
 
-def format_comparison(comparison: Comparison) -> str:
-    """Return the readable report: a table in the style of Table 3, then notes."""
+def format_comparison(comparison: Comparison, *, recording: bool = False) -> str:
+    """Return the readable report: a table in the style of Table 3, then notes.
+
+    ``recording``: the reference is a recording, whose samples are its recorded
+    ``mechanism/joints`` messages; else a table (CSV) of reference instants.
+    """
     c = comparison
+    what = 'recorded samples' if recording else 'reference instants'
     lines = [f'Cross-verification against {c.source} (Section 2.3, Table 3): {c.samples} '
-             f'reference instants, t = {c.t_s[0]:.3f}-{c.t_s[-1]:.3f} s']
+             f'{what}, t = {c.t_s[0]:.3f}-{c.t_s[-1]:.3f} s']
     search = c.velocity_offset
     if search.joint is not None:
         how = f'auto, by the velocity RMSE of joint {search.joint}' if search.auto else 'given'
@@ -139,11 +144,12 @@ def run(args: argparse.Namespace) -> int:
     """Run ``gear-kinematics compare``."""
     joints = parse_joints(args.joints) if args.joints is not None else None
     offset = parse_velocity_offset(args.velocity_offset)
-    choice = choose_geometry(args.reference if is_recording(args.reference) else None,
-                             args.config)
+    recording = is_recording(args.reference)
+    choice = choose_geometry(args.reference if recording else None, args.config)
     geometry = choice.geometry
     table = read_shown(args.reference, geometry, namespace=args.namespace,
-                       partial=args.partial, quiet=args.json, desc='compare')
+                       partial=args.partial, quiet=args.json, desc='compare',
+                       recording=recording)
     comparison = compare_reference(geometry, table, joints=joints,
                                    abs_velocity=args.abs_velocity, velocity_offset=offset)
     missing = (f'note: {table.source}: {missing_note(table.missing_files)}'
@@ -161,7 +167,7 @@ def run(args: argparse.Namespace) -> int:
         print(f'Geometry: {choice.source}')
         if missing:
             print(missing)
-        print(format_comparison(comparison))
+        print(format_comparison(comparison, recording=recording))
     return 0
 
 

@@ -397,6 +397,23 @@ def test_bag_reference_round_trip(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert list(json.loads(out)) == ['samples', 'velocity_offset', 'B', 'H', 'F']
 
 
+def test_cli_header_names_what_the_reference_holds(tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """A CSV's rows are reference instants; a recording's, recorded samples. --json as before."""
+    csv = write_csv(tmp_path / 'gim.csv', gim_reference())
+    bag = tmp_path / 'rec'
+    bag.mkdir()
+    write_bag(bag / 'rec_0.mcap', np.linspace(0.0, 8.0, 41), lead_joints=2)
+    for reference, header in ((csv, '121 reference instants, t = 0.000-8.000 s'),
+                              (bag, '39 recorded samples, t = 0.400-8.000 s')):
+        code, out, _ = run(['compare', '--reference', str(reference)], capsys)
+        first = next(line for line in out.splitlines() if line.startswith('Cross-verification'))
+        assert code == 0 and first.endswith(f'(Section 2.3, Table 3): {header}'), first
+        code, out, _ = run(['compare', '--reference', str(reference), '--json'], capsys)
+        assert code == 0 and list(json.loads(out))[:2] == ['samples', 'velocity_offset']
+        assert json.loads(out)['samples'] == int(header.split()[0])
+
+
 def test_bag_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """An empty recording directory and a corrupt .mcap: one-line errors, exit 2."""
     (tmp_path / 'empty').mkdir()
