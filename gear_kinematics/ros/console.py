@@ -1,8 +1,8 @@
 """The terminal status line (``console_status``): one line about once a second.
 
 What the node is doing, for a person watching the terminal: the mode, the input (subscribe)
-or publish (generate) rate, s in mm, the gear position, mu_H, the dyad and input levels and
-the recording's message count::
+or publish (generate, command) rate, s in mm, the gear position, mu_H, the dyad and input
+levels and the recording's message count::
 
     gear_kinematics: generate | publish 100.0 Hz | s 512.346 mm | IN_TRANSIT | mu_H 71.2 deg
     | dyad OK | input OK | recorded 2310 msgs
@@ -76,7 +76,8 @@ class StatusLine:
     Parameters
     ----------
     mode : str
-        'generate' (the rate shown is the publish rate) or 'subscribe' (the input rate).
+        'generate' or 'command' (the rate shown is the publish rate: the node samples its own
+        actuator) or 'subscribe' (the input rate).
     limits : health.Limits
         The geometry's thresholds, to work out the dyad and input levels of a sample.
     stream : TextIO
@@ -145,7 +146,7 @@ class StatusLine:
         if health.INPUT in raised and raised[health.INPUT].gear_position is not None:
             position = raised[health.INPUT].gear_position
         self._position = position or '--'
-        what = 'publish' if self.mode == 'generate' else 'input'
+        what = 'input' if self.mode == 'subscribe' else 'publish'
         parts = [f'{self.prefix}: {self.mode}', f'{what} {rate_hz:.1f} Hz',
                  's -- mm' if sample is None else f's {sample.s_mm:.3f} mm',
                  self._position,

@@ -35,7 +35,8 @@ from gear_kinematics.ros.console import StatusLine, wanted
 GEOMETRY = gk.load_geometry()
 DEADLINE_S = 60.0
 # The node's line: mode, rate, s, gear position, mu_H, dyad and input levels, recording.
-LINE = re.compile(r'gear_kinematics: (generate|subscribe) \| (publish|input) [0-9.]+ Hz \| '
+LINE = re.compile(r'gear_kinematics: (generate|subscribe|command) \| '
+                  r'(publish|input) [0-9.]+ Hz \| '
                   r's ([0-9.]+|--) mm \| (DOWN|IN_TRANSIT|UP|FAULT|--) \| '
                   r'mu_H ([0-9.]+|--) deg \| dyad (OK|WARN|ERROR|STALE|--) \| '
                   r'input (OK|WARN|ERROR|STALE|--) \| (not recording|recorded [0-9]+ msgs)')
@@ -85,6 +86,22 @@ def test_line_shows_every_field():
         status.close()
     assert line == ('gear_kinematics: generate | publish 100.0 Hz | s 512.346 mm | IN_TRANSIT '
                     '| mu_H 71.2 deg | dyad OK | input OK | recorded 1234 msgs')
+    assert LINE.fullmatch(line)
+
+
+@pytest.mark.parametrize(('mode', 'label'), [
+    ('generate', 'publish'), ('command', 'publish'), ('subscribe', 'input')])
+def test_rate_is_the_publish_rate_unless_the_node_subscribes(mode: str, label: str) -> None:
+    """Generate and command modes sample the node's own actuator; subscribe has an input."""
+    status = _status_line(mode=mode)
+    try:
+        status.line(now_s=10.0)
+        for _ in range(40):
+            status.sample(500.0, 300.0, 90.0, 'IN_TRANSIT')
+        line = status.line(now_s=12.0)
+    finally:
+        status.close()
+    assert line.startswith(f'gear_kinematics: {mode} | {label} 20.0 Hz | s 500.000 mm |')
     assert LINE.fullmatch(line)
 
 
