@@ -15,7 +15,7 @@ duration or size), each of which describes itself alone. What makes
   (in each file, that file's own: its name, times and counts, and the bag's custom_data).
   rosbag2 reads the QoS strings with the version found there; without the record it assumes
   version 8 (integers) and cannot parse version 9 QoS.
-- ``metadata.yaml``: ``rosbag2_bagfile_information``, version 9, in yaml-cpp's layout.
+- ``metadata.yaml``: ``rosbag2_bagfile_information``, version 9, in YAML block layout.
 """
 
 from __future__ import annotations
@@ -227,11 +227,10 @@ def parse_qos_yaml(text: str, *, where: str = QOS_KEY) -> tuple[OfferedQos, ...]
 
 # --- metadata.yaml ----------------------------------------------------------------------
 
-class _Dumper(yaml.SafeDumper):
-    """yaml-cpp's block layout: sequences indented under their key, ``""`` and ``~``."""
-
-    def increase_indent(self, flow: bool = False, indentless: bool = False) -> None:
-        super().increase_indent(flow, False)
+# libyaml's emitter where PyYAML has it (its wheels do): about five times the pure emitter's
+# speed, and the same bytes. A split writes three of these documents on the writer thread.
+class _Dumper(getattr(yaml, 'CSafeDumper', yaml.SafeDumper)):  # type: ignore[misc]
+    """Block layout, with ``""`` for an empty string and ``~`` for null, as yaml-cpp."""
 
 
 def _represent_str(dumper: yaml.SafeDumper, value: str) -> yaml.ScalarNode:
@@ -249,9 +248,10 @@ _Dumper.add_representer(type(None), _represent_none)
 
 
 def dump_yaml(data: Any) -> str:
-    """YAML in the layout rosbag2 (yaml-cpp) writes."""
-    return yaml.dump(data, Dumper=_Dumper, default_flow_style=False, sort_keys=False,
-                     allow_unicode=True, width=2**30)
+    """YAML in block layout, keys in the given order, as rosbag2 reads it."""
+    text: str = yaml.dump(data, Dumper=_Dumper, default_flow_style=False, sort_keys=False,
+                          allow_unicode=True, width=2**30)
+    return text
 
 
 class BagTopic(NamedTuple):

@@ -85,6 +85,11 @@ class StorageLayout:
         self._chunk_size_bytes = chunk_size_bytes
         self._attachments = list(attachments)
         self._library = f'gear_kinematics recorder; mcap-python/{version("mcap")}'
+        # The same in every file: made once, not at each split.
+        self._schemas = {t.type_name: msgdefs.message_definition(t.type_name).encode()
+                         for t in self.topics}
+        self._channel_metadata = [{meta.QOS_KEY: meta.qos_yaml(t.offered_qos),
+                                   meta.TYPE_HASH_KEY: t.type_hash} for t in self.topics]
 
     def path(self, index: int) -> Path:
         """The path of file ``index``."""
@@ -105,17 +110,12 @@ class StorageLayout:
             mcap = Writer(stream, chunk_size=self._chunk_size_bytes,
                           compression=self._compression)
             mcap.start(profile=meta.PROFILE, library=self._library)
-            schema_ids: dict[str, int] = {}
-            for topic in self.topics:
-                if topic.type_name not in schema_ids:
-                    schema_ids[topic.type_name] = mcap.register_schema(
-                        topic.type_name, meta.SCHEMA_ENCODING,
-                        msgdefs.message_definition(topic.type_name).encode())
-            for topic in self.topics:
-                mcap.register_channel(
-                    topic.name, meta.MESSAGE_ENCODING, schema_ids[topic.type_name],
-                    {meta.QOS_KEY: meta.qos_yaml(topic.offered_qos),
-                     meta.TYPE_HASH_KEY: topic.type_hash})
+            schema_ids = {type_name: mcap.register_schema(type_name, meta.SCHEMA_ENCODING,
+                                                          definition)
+                          for type_name, definition in self._schemas.items()}
+            for topic, metadata in zip(self.topics, self._channel_metadata, strict=True):
+                mcap.register_channel(topic.name, meta.MESSAGE_ENCODING,
+                                      schema_ids[topic.type_name], metadata)
             # The version-9 metadata up front: a file cut short still has it for rosbag2.
             initial = meta.bag_metadata([BagFile(path.name, 0, 0, 0)], self.topics,
                                         custom_data=self.custom_data)
