@@ -5,7 +5,9 @@ takes joint_states raw in a WaitSet loop in the same process, so both ends of ev
 use one monotonic clock and the driver stays cheap at high rates. The targets run in their
 own processes and namespaces, one at a time and interleaved, so that they share the machine's
 noise: the raw relay (bench/raw_relay.py: raw bytes from a wait set, a patched JointState
-template published raw; the least a Python rclpy process can do), the bare relay
+template published raw; the least a Python rclpy process can do), the solve relay (the same
+loop with the node's own per-sample work: each length solved and both of the node's messages
+published; the least the node can cost), the bare relay
 (bench/relay.py: SingleThreadedExecutor, JointState built from Python objects), the node
 (subscribe mode) and the node recording, its bag split every ``--split-s`` seconds. Each
 process's CPU time (all its threads, from /proc/<pid>/task/*/schedstat) over the round gives
@@ -18,8 +20,10 @@ comes from its ``Input overrun`` diagnostic.
 
 Default mode (1 kHz): every sample answered, node p50 <= 1.5 x relay p50, node CPU per sample
 <= the relay's, node recording (and splitting) at most 1.5 x the raw relay's CPU per sample,
-as the median of the rounds' ratios (each round's targets run back to back); node callback
-path beside the relays' (which print theirs at exit).
+as the median of the rounds' ratios (each round's targets run back to back), with the solve
+relay's ratio beside it: the part of that ratio the model and the second message take before
+any of the node's other work; node callback path beside the relays' (which print theirs at
+exit).
 ``--capacity`` steps the rate 250, 500, 1000, 2000, 4000 Hz and upward (doubling) until no
 target keeps up, and reports for each target the highest rate with >= 99.9 % answered and
 p99 <= 10 ms, and the p99 at about twice that rate.
@@ -115,7 +119,8 @@ def _first_position(data: bytes) -> float:
     return float(struct.unpack_from('<d', data, pos)[0])
 
 
-RELAYS = {'relay': 'relay.py', 'raw relay': 'raw_relay.py'}
+RELAYS = {'relay': ['relay.py'], 'raw relay': ['raw_relay.py'],
+          'solve relay': ['raw_relay.py', '--solve']}
 #: Parameters every node target gets besides the bench's own (--config sets its geometry).
 NODE_PARAMS: list[str] = []
 
@@ -124,7 +129,8 @@ def _start(target: str, ns: str, record_dir: str | None, split_s: float
            ) -> subprocess.Popen[str]:
     relay = target in RELAYS
     if relay:
-        cmd = [sys.executable, str(REPO / 'bench' / RELAYS[target])]
+        script, *options = RELAYS[target]
+        cmd = [sys.executable, str(REPO / 'bench' / script), *options]
     else:
         cmd = [sys.executable, '-m', 'gear_kinematics.ros.node']
     # /diagnostics is absolute: remapped into the namespace, so that only this node's counts.
@@ -259,7 +265,8 @@ class Driver:
                      statistics.median(paths_us) if paths_us else None, files)
 
 
-TARGETS = (('raw relay', False), ('relay', False), ('node', False), ('node', True))
+TARGETS = (('raw relay', False), ('solve relay', False), ('relay', False), ('node', False),
+           ('node', True))
 NAMES = tuple(t + (' +rec' if rec else '') for t, rec in TARGETS)
 
 
@@ -329,6 +336,10 @@ def run_default(driver: Driver, rate_hz: float, seconds: float, rounds: int,
     raw = statistics.median(raw_ratios('node +rec'))
     print(f'node +rec CPU per sample / raw relay CPU per sample = {raw:.2f} (median of '
           f'rounds; target <= {RAW_CPU_MAX:g}): {"PASS" if raw <= RAW_CPU_MAX else "FAIL"}')
+    floor = statistics.median(raw_ratios('solve relay'))
+    print(f'solve relay CPU per sample / raw relay CPU per sample = {floor:.2f} (median of '
+          "rounds): the model's solve and the second message alone, before the node's other "
+          'work and its recording')
     relay_path = med('relay', 'callback_p50_us')
     raw_path = med('raw relay', 'callback_p50_us')
     for name in ('node', 'node +rec'):
