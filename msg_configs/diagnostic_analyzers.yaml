@@ -25,3 +25,11 @@ analyzers:
       type: diagnostic_aggregator/GenericAnalyzer
       path: Recording
       contains: [': Recorder']
+    lever:
+      type: diagnostic_aggregator/GenericAnalyzer
+      path: Gear lever
+      contains: [': Gear command', ': Gear transit', ': Fault injection']
+    loads:
+      type: diagnostic_aggregator/GenericAnalyzer
+      path: Loads
+      contains: [': Actuator load']
