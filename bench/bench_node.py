@@ -63,6 +63,7 @@ from gear_kinematics.wire.encode import float64_cdr  # noqa: E402
 REPO = Path(__file__).resolve().parent.parent
 S0_M, SPAN_M = 0.45, 0.15        # inside the Table 2 stroke, 443.593 to 612.193 mm
 OVERRUN = 'Input overrun'
+RECORDER = 'Recorder'
 ANSWERED_MIN = 0.999
 P99_MAX_MS = 10.0
 RAW_CPU_MAX = 1.5           # node +rec CPU per sample / raw relay's
@@ -83,6 +84,7 @@ class Round(NamedTuple):
     cpu_us_per_sample: float
     callback_p50_us: float | None
     files: int = 0          # .mcap files the node's recording ended with
+    writer_us_per_sample: float | None = None  # the recording's writer thread, node +rec
 
 
 def _percentile(values: list[float], q: float) -> float:
@@ -189,6 +191,7 @@ class Driver:
         sent_ns = [0] * (n + warmup)
         got_ns: dict[int, int] = {}
         paths_us: list[float] = []
+        writer_cpu: list[tuple[float, float]] = []  # (received s, writer thread CPU s)
 
         def on_state(data: bytes) -> None:
             i = round((_first_position(data) - S0_M) / step)
@@ -196,6 +199,10 @@ class Driver:
 
         def on_diagnostics(msg: Any) -> None:
             for status in msg.status:
+                if status.name.endswith(RECORDER) and publishing.is_set():
+                    cpu_s = dict((kv.key, kv.value) for kv in status.values).get('writer_cpu_s')
+                    if cpu_s is not None:
+                        writer_cpu.append((time.perf_counter(), float(cpu_s)))
                 if status.name.endswith(OVERRUN):
                     value = dict((kv.key, kv.value) for kv in status.values).get(
                         'callback_path_p50_us', 'nan')
@@ -259,10 +266,14 @@ class Driver:
                 shutil.rmtree(record_dir, ignore_errors=True)
         latencies = [(got_ns[i] - sent_ns[i]) * 1e-6 for i in range(warmup, n + warmup)
                      if i in got_ns]
+        writer_us = None
+        if len(writer_cpu) >= 2:  # its CPU per second over the samples per second
+            (t0, c0), (t1, c1) = writer_cpu[0], writer_cpu[-1]
+            writer_us = (c1 - c0) / (t1 - t0) / rate_hz * 1e6
         return Round(target + (' +rec' if record else ''), rate_hz, n, len(latencies),
                      _percentile(latencies, 0.5), _percentile(latencies, 0.99),
                      max(latencies, default=float('nan')), (cpu1 - cpu0) * 1e-3 / (n + warmup),
-                     statistics.median(paths_us) if paths_us else None, files)
+                     statistics.median(paths_us) if paths_us else None, files, writer_us)
 
 
 TARGETS = (('raw relay', False), ('solve relay', False), ('relay', False), ('node', False),
@@ -273,6 +284,8 @@ NAMES = tuple(t + (' +rec' if rec else '') for t, rec in TARGETS)
 def _print_round(r: Round) -> None:
     path = '' if r.callback_p50_us is None else f' callback path p50 {r.callback_p50_us:6.1f} us'
     files = f' {r.files} files' if r.files else ''
+    if r.writer_us_per_sample is not None:
+        files += f', writer thread {r.writer_us_per_sample:.1f} us/sample'
     print(f'  {r.rate_hz:6.0f} Hz {r.target:10s} answered {r.answered:6d}/{r.sent:6d} '
           f'p50 {r.p50_ms:7.3f} ms p99 {r.p99_ms:8.3f} ms max {r.max_ms:8.3f} ms '
           f'CPU {r.cpu_us_per_sample:6.1f} us/sample{path}{files}', flush=True)
@@ -322,7 +335,10 @@ def run_default(driver: Driver, rate_hz: float, seconds: float, rounds: int,
               f'{statistics.median(ratios):.2f} ({min(ratios):.2f}-{max(ratios):.2f}) | '
               f'{"-" if path != path else f"{path:.1f}"} |')
     files = [r.files for r in results if r.target == 'node +rec']
-    print(f'\nnode +rec recordings: {min(files)}-{max(files)} files each')
+    writer = med('node +rec', 'writer_us_per_sample')
+    print(f'\nnode +rec recordings: {min(files)}-{max(files)} files each; their writer thread '
+          f'{writer:.1f} us of CPU per sample (median of rounds), of '
+          f'{med("node +rec", "cpu_us_per_sample"):.1f} us for the whole process')
     relay_p50 = med('relay', 'p50_ms')
     every = all(r.answered == r.sent for r in results if r.target.startswith('node'))
     print(f'\nevery sample answered by the node: {"PASS" if every else "FAIL"}')

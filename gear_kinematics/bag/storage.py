@@ -182,7 +182,8 @@ class WriterThread:
     """Owns the open file; everything here but :meth:`stop` runs on the writer thread.
 
     The publishing thread appends ``(topic index, log ns, publish ns, sequence, CDR)`` to
-    :attr:`queue` and reads :attr:`failed`, :attr:`written` and the sizes; nothing else.
+    :attr:`queue` and reads :attr:`failed`, :attr:`written`, the sizes and :attr:`cpu_s`;
+    nothing else.
     ``max_duration_ns`` and ``max_size_bytes`` split the recording (0: never).
     """
 
@@ -194,6 +195,7 @@ class WriterThread:
         self.file_bytes = first.stream.tell()
         self.file_path = first.path  # the file being written
         self.dropped = 0
+        self.cpu_s = 0.0  # this thread's CPU time, s, as of its last drain
         self._layout = layout
         self._file: StorageFile | None = first
         self._index = 0
@@ -271,6 +273,7 @@ class WriterThread:
             if unflushed and time.monotonic() - last_flush >= interval:
                 self._flush()
                 last_flush, unflushed = time.monotonic(), 0
+            self.cpu_s = time.thread_time()
             if stopping and not self.queue:
                 return
             wake.wait(max(0.0, last_flush + interval - time.monotonic()) if unflushed
@@ -444,3 +447,4 @@ class WriterThread:
         if self._file is not None:
             with contextlib.suppress(OSError):
                 self._file.stream.close()
+        self.cpu_s = time.thread_time()

@@ -87,6 +87,9 @@ class RecorderStats(NamedTuple):
         Size of the ``.mcap`` files as of the writer's last write, in bytes.
     files : int
         ``.mcap`` files of the recording so far, the open one included.
+    writer_cpu_s : float
+        CPU time the writer thread has used so far, s (its own clock, as of its last drain):
+        what recording costs beside the publishing thread's queueing.
     """
 
     written: dict[str, int]
@@ -95,6 +98,7 @@ class RecorderStats(NamedTuple):
     bytes_written: int
     file_bytes: int
     files: int = 1
+    writer_cpu_s: float = 0.0
 
 
 # --- CDR --------------------------------------------------------------------------------
@@ -360,7 +364,7 @@ class Recorder:
         written = list(worker.written)
         return RecorderStats({t.name: written[t.index] for t in self._topics.values()},
                              dropped + worker.dropped, len(worker.queue), worker.bytes_written,
-                             worker.file_bytes, worker.files)
+                             worker.file_bytes, worker.files, worker.cpu_s)
 
     @property
     def directory(self) -> Path:

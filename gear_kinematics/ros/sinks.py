@@ -120,7 +120,8 @@ class Sinks:
         stats = recorder.stats
         values = (('path', str(recorder.directory)),
                   ('messages_written', str(sum(stats.written.values()))),
-                  ('messages_dropped', str(stats.dropped)))
+                  ('messages_dropped', str(stats.dropped)),
+                  ('writer_cpu_s', f'{stats.writer_cpu_s:.3f}'))
         error = recorder.error
         if error is None:
             return health.Status(health.RECORDER, health.OK,

@@ -907,3 +907,13 @@ def test_recorder_does_not_import_rclpy():
     code = ('import sys, gear_kinematics.bag.writer, gear_kinematics.bag.recover; '
             'sys.exit(any(m.split(".")[0] == "rclpy" for m in sys.modules))')
     assert subprocess.run([sys.executable, '-c', code], timeout=60).returncode == 0
+
+
+def test_stats_give_the_writer_threads_own_cpu_time(tmp_path):
+    """RecorderStats.writer_cpu_s: the writer thread's CPU, some of the process's, not more."""
+    cpu0 = time.process_time()
+    recorder, sent = record(tmp_path / 'bag', count=400)
+    process_s = time.process_time() - cpu0
+    writer_s = recorder.stats.writer_cpu_s
+    assert sum(len(m) for m in sent.values()) == sum(recorder.stats.written.values())
+    assert 0.0 < writer_s < process_s
