@@ -14,6 +14,9 @@ markers at 10 Hz; a DiagnosticArray of 3 statuses at 1 Hz):
 3. The cost of ``write()`` on the caller's thread at the real 1 kHz pace, with the writer
    thread compressing and fsyncing alongside: median and p99 per topic, in us; once with
    message objects, once with their CDR bytes (what the node gives it, serialized once).
+4. The cost of a split on the writer thread (finish the file, open the next, rewrite
+   metadata.yaml): the writer thread's CPU (``RecorderStats.writer_cpu_s``) for the same
+   messages written into one file and into ``SPLITS + 1`` files, interleaved rounds.
 
 The machine is shared and noisy: comparisons run interleaved, in alternating order, over
 several rounds, and the table reports medians and ratios of medians, never one bare time.
@@ -56,6 +59,8 @@ RATE_HZ = 1000.0
 FIXED = ('A', 'C', 'G')
 POOL = 500             # distinct messages per topic cycled through in measurement 2
 SLOW = ('mechanism/markers', '/diagnostics')  # published every 100 / 1000 ticks
+SPLITS = 20            # measurement 4: splits per recording
+SPLIT_TICKS = 100      # measurement 4: ticks of the mix in each file
 
 TOPICS = [
     TopicSpec('actuator/length', 'std_msgs/msg/Float64'),
@@ -257,13 +262,37 @@ def measure_paced(directory: Path, raw: bool) -> tuple[dict[str, list[float]], R
     return costs, recorder, late / ticks
 
 
+def measure_splits(directory: Path) -> tuple[float, float]:
+    """The writer thread's CPU, s, for the same messages in one file and in SPLITS + 1 files.
+
+    Each file's messages span 0.1 s of log time and the files begin 1 s apart, so that
+    ``max_bag_duration_s=0.5`` begins a file with the first message of each.
+    """
+    pool = {topic: make(1) for topic, make in MAKERS.items()}
+    samples: dict[bool, list[float]] = {False: [], True: []}
+    for r in range(ROUNDS):
+        for split in ((False, True) if r % 2 == 0 else (True, False)):
+            bag = directory / f'splits_{r}_{int(split)}'
+            with Recorder(bag, topics=TOPICS, queue_size=1_000_000,
+                          max_bag_duration_s=0.5 if split else 0.0) as recorder:
+                for file in range(SPLITS + 1):
+                    for tick in range(SPLIT_TICKS):
+                        t_ns = 1_760_000_000_000_000_000 + file * 10**9 + tick * 1_000_000
+                        for topic in mix(tick):
+                            recorder.write(topic, pool[topic], t_ns)
+            stats = recorder.stats
+            assert recorder.error is None and stats.files == (SPLITS + 1 if split else 1)
+            samples[split].append(stats.writer_cpu_s)
+    return statistics.median(samples[False]), statistics.median(samples[True])
+
+
 def _p99(values: list[float]) -> float:
     ordered = sorted(values)
     return ordered[min(len(ordered) - 1, math.ceil(0.99 * len(ordered)) - 1)]
 
 
 def main() -> int:
-    """Run the three measurements and print their tables."""
+    """Run the four measurements and print their tables."""
     print(calibration_line(), flush=True)
     print(f'bench_recorder: Python {platform.python_version()}, {platform.machine()}, '
           f'{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}')
@@ -313,6 +342,13 @@ def main() -> int:
                   '1 ms period)')
             print(f'   dropped {stats.dropped}, error {recorder.error}, ticks late '
                   f'{100 * late:.1f} %')
+
+        one, split = measure_splits(Path(tmp))
+        print(f'\n4. A split on the writer thread: {SPLIT_TICKS} ticks of the mix in each of '
+              f'{SPLITS + 1} files, against all of them in one file (median writer thread CPU '
+              f'of {ROUNDS} rounds)')
+        print(f'   one file {one * 1e3:.1f} ms, {SPLITS + 1} files {split * 1e3:.1f} ms: '
+              f'{(split - one) / SPLITS * 1e3:.2f} ms of CPU per split')
     return 0
 
 
