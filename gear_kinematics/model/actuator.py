@@ -264,6 +264,8 @@ class RateEstimator:
         if t_s - t0 > 2.0 * self.window_s:  # the oldest sample is within window_s of t_s
             self._rebase()
             u1, u2, u3, u4, y0, y1, y2 = self._sums
+        if samples[0][0] == t_s:  # every sample at one instant (e.g. paused sim time): the
+            return ActuatorSample(s_mm, 0.0, 0.0)  # running sums hold only rounding then
         n = len(samples)
         un = t_s - self._t0
         if n >= 3:
@@ -274,11 +276,11 @@ class RateEstimator:
             # Relative to the spread of the times about their mean, which the shift of the
             # reference does not change: below it, fewer than three distinct instants.
             spread2 = u2 - u1 * u1 / n
-            if det > 1e-9 * n * spread2 * spread2 * spread2:
+            if spread2 > 0.0 and det > 1e-9 * n * spread2 * spread2 * spread2:
                 c1 = (n * (y1 * u4 - u3 * y2) - y0 * m12 + u2 * (u1 * y2 - y1 * u2)) / det
                 c2 = (n * (u2 * y2 - y1 * u3) - u1 * (u1 * y2 - y1 * u2) + y0 * m13) / det
                 return ActuatorSample(s_mm, c1 + 2.0 * c2 * un, 2.0 * c2)
         det = n * u2 - u1 * u1
-        if not det > 1e-9 * n * u2:  # every sample at one instant (e.g. paused sim time)
+        if not det > 1e-9 * n * u2:  # as good as one instant
             return ActuatorSample(s_mm, 0.0, 0.0)
         return ActuatorSample(s_mm, (n * y1 - u1 * y0) / det, 0.0)

@@ -40,6 +40,26 @@ def test_estimator_first_sample_and_gap_give_zero_rates():
     assert est.update(11.0, 510.0)[1:] == (0.0, 0.0)
 
 
+def test_estimator_zero_rates_when_the_window_shrinks_to_one_instant():
+    """Samples at one instant (sim time paused) after older ones left: zero rates, no raise.
+
+    The older samples leave the running sums with rounding only; a fit on those sums divided
+    by zero (or gave rates of thousands of mm/s) before the window was checked for one
+    instant.
+    """
+    rng = random.Random(3)
+    for _ in range(3000):
+        est = RateEstimator(window_s=0.05, reset_after_s=0.5)
+        t = rng.uniform(0.0, 1000.0)
+        count = rng.randint(3, 10)
+        for i in range(count):
+            est.update(t + i * 0.001 * rng.uniform(0.5, 1.5), 450.0 + i * 0.02)
+        paused = t + count * 0.001 + rng.uniform(0.06, 0.3)
+        samples = [est.update(paused, 451.0) for _ in range(6)]
+        # three samples are kept: from the third on, all of them are at the paused instant
+        assert [sample[1:] for sample in samples[2:]] == [(0.0, 0.0)] * 4
+
+
 def test_estimator_exact_on_a_quadratic_stroke():
     """A constant-acceleration stroke is tracked without bias, even at irregular times."""
     est = RateEstimator(window_s=0.05)
