@@ -70,20 +70,26 @@ def _status_line(**kwargs: Any) -> StatusLine:
     return StatusLine(limits=LIMITS, stream=io.StringIO(), period_s=3600.0, **kwargs)
 
 
+def _line_after(status: StatusLine, count: int, sample: tuple[float, float, float, str],
+                start_s: float, end_s: float) -> str:
+    """The line at ``end_s`` after ``count`` equal samples since a line at ``start_s``."""
+    try:
+        status.line(now_s=start_s)
+        for _ in range(count):
+            status.sample(*sample)
+        return status.line(now_s=end_s)
+    finally:
+        status.close()
+
+
 def test_line_shows_every_field():
     """Rate from the samples over the window; s, mu_H, gear position, levels and the count.
 
     d2 = 300 mm is inside both dead centres of the Table 2 dyad (5.00 and 375.00 mm) and
     mu_H = 71.25 deg inside the gamma_min band [35, 145] deg (Section 3.4): dyad OK.
     """
-    status = _status_line(mode='generate', recorded=lambda: 1234)
-    try:
-        status.line(now_s=100.0)
-        for _ in range(250):
-            status.sample(512.3456, 300.0, 71.25, 'IN_TRANSIT')
-        line = status.line(now_s=102.5)
-    finally:
-        status.close()
+    line = _line_after(_status_line(mode='generate', recorded=lambda: 1234), 250,
+                       (512.3456, 300.0, 71.25, 'IN_TRANSIT'), 100.0, 102.5)
     assert line == ('gear_kinematics: generate | publish 100.0 Hz | s 512.346 mm | IN_TRANSIT '
                     '| mu_H 71.2 deg | dyad OK | input OK | recorded 1234 msgs')
     assert LINE.fullmatch(line)
@@ -93,14 +99,8 @@ def test_line_shows_every_field():
     ('generate', 'publish'), ('command', 'publish'), ('subscribe', 'input')])
 def test_rate_is_the_publish_rate_unless_the_node_subscribes(mode: str, label: str) -> None:
     """Generate and command modes sample the node's own actuator; subscribe has an input."""
-    status = _status_line(mode=mode)
-    try:
-        status.line(now_s=10.0)
-        for _ in range(40):
-            status.sample(500.0, 300.0, 90.0, 'IN_TRANSIT')
-        line = status.line(now_s=12.0)
-    finally:
-        status.close()
+    line = _line_after(_status_line(mode=mode), 40, (500.0, 300.0, 90.0, 'IN_TRANSIT'),
+                       10.0, 12.0)
     assert line.startswith(f'gear_kinematics: {mode} | {label} 20.0 Hz | s 500.000 mm |')
     assert LINE.fullmatch(line)
 
