@@ -59,17 +59,18 @@ def main() -> None:
     sub = node.create_subscription(Float64, 'actuator/length', lambda _: None, input_qos(),
                                    raw=True)
     template = JointStateTemplate(JOINT_NAMES, 'gear_base')
-    geometry = load_config().geometry
-    joints_pub = node.create_publisher(MultiDOFJointTrajectory, 'mechanism/joints',
-                                       RELIABLE_OUTPUT)
-    joints = JointTrajectoryTemplate(MOBILE_JOINTS, 'gear_base')
+    if solve:  # the node's second message; the raw relay itself has no other endpoint
+        geometry = load_config().geometry
+        joints_pub = node.create_publisher(MultiDOFJointTrajectory, 'mechanism/joints',
+                                           RELIABLE_OUTPUT)
+        publish_joints = joints_pub.publish
+        encode_joints = JointTrajectoryTemplate(MOBILE_JOINTS, 'gear_base').encode
     mm_per_m = 1.0 / M_PER_MM
     zeros = [0.0] * (len(JOINT_NAMES) - 1)
     velocity = [0.0] * len(JOINT_NAMES)
     wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, node.context.handle)
     take, msg_type, handle = sub.handle.take_message, sub.msg_type, sub.handle
     publish, encode, clock = pub.publish, template.encode, time.perf_counter_ns
-    publish_joints, encode_joints = joints_pub.publish, joints.encode
     paths_ns: list[int] = []
     while not stop.is_set():
         wait_set.clear_entities()
