@@ -14,6 +14,7 @@ import json
 from pathlib import Path
 import subprocess
 import sys
+import textwrap
 
 from junitparser import Error, Failure, JUnitXml
 import pytest
@@ -169,44 +170,47 @@ def test_no_such_path_and_options_that_do_not_go_together(tmp_path, capsys):
         assert err.count('\n') == 1 and tail in err, (args, err)
 
 
-FORMAT = """\
-name: jam at mid-stroke              # the testsuite name
-mode: subscribe                      # command (default) or subscribe
-speed: 1.0                           # optional; --speed overrides
-config: msg_configs/landing_gear.yaml  # optional geometry file
-parameters: {transit_timeout_s: 9.0} # optional node parameters at start
-steps:                               # times in s of node time from the scenario's start
-  - {at_s: 1.0, command: UP}                          # publish gear/command
-  - {at_s: 3.0, set: {fault.jam_at_mm: 500.0}}        # set node parameters at run time
-  - {at_s: 3.5, expect: {position: IN_TRANSIT}}       # the latest value at that time
-  - {between_s: [9.0, 12.0], expect: {disagree: true}}       # reached at some time in the window
-  - {at_s: 12.0, expect: {diagnostic: Gear transit, level: ERROR}}
-  - {at_s: 12.0, expect: {s_mm: 500.0, tol_mm: 0.5}}  # the actuator length the node published
-  - {at_s: 12.0, sensor: {stuck: true, bias_mm: 0.2, noise_mm: 0.05, dropout_s: 1.0}}
-"""
+def _format_example() -> str:
+    """The example scenario of gear_kinematics/rig/scenario.py's docstring, as a file."""
+    from gear_kinematics.rig import scenario
+    doc = scenario.__doc__ or ''
+    block = doc.split('::\n\n', 1)[1].split('\n\n', 1)[0]
+    return textwrap.dedent(block) + '\n'
 
 
 def test_the_format_parses_into_what_it_says(tmp_path, monkeypatch):
-    """The format's example parses into what it says, every kind of step.
+    """The format's example (the module's docstring) parses into what it says.
 
     Its config is relative to the current directory (the repository's root here).
     """
     monkeypatch.chdir(SHIPPED.parents[1])
-    scenario = load_scenario(_write(tmp_path, FORMAT))
-    assert scenario.name == 'jam at mid-stroke' and scenario.mode == 'subscribe'
+    scenario = load_scenario(_write(tmp_path, _format_example()))
+    assert scenario.name == 'jam at mid-stroke' and scenario.mode == 'command'
     assert scenario.speed == 1.0 and scenario.parameters == (('transit_timeout_s', 9.0),)
     assert scenario.config == Path('msg_configs/landing_gear.yaml')
     actions = [step.action for step in scenario.steps]
-    assert actions == ['command', 'set', 'expect', 'expect', 'expect', 'expect', 'sensor']
+    assert actions == ['command', 'set', 'expect', 'expect', 'expect', 'expect']
     assert scenario.steps[1].set == (('fault.jam_at_mm', 500.0),)
     window = scenario.steps[3]
     assert (window.at_s, window.until_s, window.expect.value) == (9.0, 12.0, True)
     assert scenario.steps[4].expect.diagnostic == 'Gear transit'
     assert scenario.steps[4].expect.value == 'ERROR'
     assert scenario.steps[5].expect.tol_mm == 0.5
-    assert scenario.steps[6].sensor == (('stuck', True), ('bias_mm', 0.2), ('noise_mm', 0.05),
-                                        ('dropout_s', 1.0))
     assert scenario.end_s == 12.0 and len(scenario.expectations) == 4
+
+
+def test_a_sensor_step_parses_in_subscribe_mode(tmp_path):
+    """sensor: stuck, bias_mm, noise_mm and dropout_s, in the order given."""
+    scenario = load_scenario(_write(tmp_path, (
+        'name: sensor\nmode: subscribe\nsteps:\n'
+        '  - {at_s: 1.0, command: UP}\n'
+        '  - {at_s: 4.0, sensor: {stuck: true, bias_mm: 0.2, noise_mm: 0.05, '
+        'dropout_s: 1.0}}\n'
+        '  - {at_s: 5.0, expect: {position: IN_TRANSIT}}\n')))
+    assert scenario.mode == 'subscribe'
+    assert [step.action for step in scenario.steps] == ['command', 'sensor', 'expect']
+    assert scenario.steps[1].sensor == (('stuck', True), ('bias_mm', 0.2), ('noise_mm', 0.05),
+                                        ('dropout_s', 1.0))
 
 
 def test_parameter_values_keep_their_type_on_the_node_command_line():
