@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import signal
-import statistics
 import struct
 import threading
 import time
@@ -28,6 +27,7 @@ import rclpy
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from relay import print_callback_path  # bench/, beside this script
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -93,9 +93,7 @@ def main() -> None:
             taken += 1
         if taken:
             paths_ns.append((clock() - entry_ns) // taken)
-    paths = paths_ns[len(paths_ns) // 10:]   # after a warm-up tenth
-    if paths:
-        print(f'callback_path_p50_us={statistics.median(paths) * 1e-3:.1f}', flush=True)
+    print_callback_path(paths_ns)
     node.destroy_node()
     rclpy.try_shutdown()
 

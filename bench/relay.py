@@ -45,6 +45,13 @@ class Relay(Node):
         self.paths_ns.append(time.perf_counter_ns() - entry_ns)
 
 
+def print_callback_path(paths_ns: list[int]) -> None:
+    """Print the callback path's median after a warm-up tenth, as bench_node.py reads it."""
+    paths = paths_ns[len(paths_ns) // 10:]
+    if paths:
+        print(f'callback_path_p50_us={statistics.median(paths) * 1e-3:.1f}', flush=True)
+
+
 def main() -> None:
     """Spin until SIGINT or SIGTERM."""
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
@@ -57,9 +64,7 @@ def main() -> None:
     while not stop.is_set():
         executor.spin_once(timeout_sec=0.1)
     executor.shutdown()
-    paths = node.paths_ns[len(node.paths_ns) // 10:]   # after a warm-up tenth
-    if paths:
-        print(f'callback_path_p50_us={statistics.median(paths) * 1e-3:.1f}', flush=True)
+    print_callback_path(node.paths_ns)
     node.destroy_node()
     rclpy.try_shutdown()
 
